@@ -1,0 +1,1 @@
+"""Controllers: IK, grasp policy and robot backends (sim, ur_rtde)."""

@@ -1,0 +1,7 @@
+"""MuJoCo scene, cameras, rendering helpers and (later) Gymnasium environments of evgrasp."""
+
+import evgrasp  # noqa: F401  (selects the headless GL backend before mujoco is imported)
+from evgrasp.envs.errors import SceneError
+from evgrasp.envs.scene import SceneOptions, build_scene, build_spec
+
+__all__ = ["SceneError", "SceneOptions", "build_scene", "build_spec"]

@@ -1,0 +1,150 @@
+"""Rendering helpers: RGB, linear radiance for the event camera, and an active-stereo depth model.
+
+* :meth:`SceneRenderer.rgb` is MuJoCo's ordinary 8-bit render.
+* :meth:`SceneRenderer.radiance` returns the same render as linear float radiance in [0, 1]
+  (MuJoCo's fixed-function lighting is linear; no sRGB curve is applied), with shadows and
+  reflections switchable because they dominate render time.
+* :meth:`SceneRenderer.depth` imitates an Intel RealSense D435-class active-stereo camera on
+  transparent objects: geoms in :data:`~evgrasp.envs.scene.TRANSPARENT_GROUP` are hidden, so the
+  sponge behind the cube is measured (MuJoCo's own depth pass would draw the cube as opaque).
+  Noise grows with the square of depth, depth edges and out-of-range pixels are invalid (0).
+
+Depth noise model: stereo depth error ``sigma_z = z^2 * sigma_d / (f * B)`` with baseline
+``B = 50 mm`` and subpixel disparity noise ``sigma_d = 0.08 px`` (Intel's D400-series
+depth-quality documentation quotes 0.08 px RMS subpixel for good texture); valid range
+0.1-10 m; 1 mm depth units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from evgrasp.envs.cameras import camera_intrinsics
+from evgrasp.envs.errors import SceneError
+from evgrasp.envs.scene import TRANSPARENT_GROUP
+
+
+@dataclass(frozen=True)
+class DepthModel:
+    """Parameters of the active-stereo depth model. Lengths in [m].
+
+    Attributes:
+        baseline: Stereo baseline in [m].
+        subpixel_sigma: Disparity noise in [px].
+        z_min: Nearest valid depth in [m].
+        z_max: Farthest valid depth in [m].
+        edge_jump: Relative depth jump between neighbours that invalidates both, unitless.
+        dropout: Fraction of pixels randomly invalid.
+        quantum: Depth unit in [m].
+    """
+
+    baseline: float = 0.050
+    subpixel_sigma: float = 0.08
+    z_min: float = 0.1
+    z_max: float = 10.0
+    edge_jump: float = 0.03
+    dropout: float = 0.002
+    quantum: float = 0.001
+
+
+class SceneRenderer:
+    """Offscreen renderer for one model; one MuJoCo context per camera resolution.
+
+    Args:
+        model: Compiled scene.
+        shadows: Render shadows in :meth:`radiance` (slow at VGA).
+        reflections: Render planar reflections in :meth:`radiance`.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, *, shadows: bool = False, reflections: bool = False
+    ) -> None:
+        self.model = model
+        self.shadows = shadows
+        self.reflections = reflections
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._depth_opt = mujoco.MjvOption()
+        self._depth_opt.geomgroup[TRANSPARENT_GROUP] = 0
+
+    def _renderer(self, camera: str, size: tuple[int, int] | None) -> mujoco.Renderer:
+        if size is None:
+            intr = camera_intrinsics(self.model, camera)
+            size = (intr.height, intr.width)
+        if size not in self._renderers:
+            h, w = size
+            if h > self.model.vis.global_.offheight or w > self.model.vis.global_.offwidth:
+                raise SceneError(f"render size {w}x{h} exceeds the model's offscreen buffer")
+            self._renderers[size] = mujoco.Renderer(self.model, height=h, width=w)
+        return self._renderers[size]
+
+    def rgb(
+        self, data: mujoco.MjData, camera: str | int, size: tuple[int, int] | None = None
+    ) -> np.ndarray:
+        """8-bit RGB image from ``camera`` (name or id; -1 = free camera). Shape (H, W, 3)."""
+        r = self._renderer(camera if isinstance(camera, str) else "event_camera", size)
+        r.update_scene(data, camera)
+        return r.render()
+
+    def radiance(self, data: mujoco.MjData, camera: str = "event_camera") -> np.ndarray:
+        """Linear radiance in [0, 1] seen by ``camera``. Shape (H, W, 3), float32.
+
+        1.0 is what a white Lambertian surface facing a unit-intensity light renders.
+        """
+        r = self._renderer(camera, None)
+        r.update_scene(data, camera)
+        flags = r.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflections
+        img = r.render()
+        return img.astype(np.float32) * np.float32(1.0 / 255.0)
+
+    def true_depth(self, data: mujoco.MjData, camera: str = "depth_camera") -> np.ndarray:
+        """Noise-free depth along the optical axis in [m], transparent geoms hidden. (H, W)."""
+        r = self._renderer(camera, None)
+        r.update_scene(data, camera, scene_option=self._depth_opt)
+        r.enable_depth_rendering()
+        try:
+            return r.render().astype(np.float32)
+        finally:
+            r.disable_depth_rendering()
+
+    def depth(
+        self,
+        data: mujoco.MjData,
+        rng: np.random.Generator,
+        camera: str = "depth_camera",
+        model: DepthModel | None = None,
+    ) -> np.ndarray:
+        """Depth as an active-stereo camera measures it, in [m]; 0 = invalid. Shape (H, W)."""
+        z = self.true_depth(data, camera)
+        return apply_depth_model(z, camera_intrinsics(self.model, camera).fx, rng, model)
+
+    def close(self) -> None:
+        """Release the GL contexts."""
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+
+def apply_depth_model(
+    z: np.ndarray, fx: float, rng: np.random.Generator, model: DepthModel | None = None
+) -> np.ndarray:
+    """Add stereo noise, edge and range invalidation to true depth ``z`` in [m]. Shape (H, W)."""
+    m = model or DepthModel()
+    sigma = z.astype(np.float64) ** 2 * (m.subpixel_sigma / (fx * m.baseline))
+    out = z + rng.standard_normal(z.shape) * sigma
+    out = np.round(out / m.quantum) * m.quantum
+    invalid = (z < m.z_min) | (z > m.z_max) | (rng.random(z.shape) < m.dropout)
+    # Depth edges: stereo matching fails where the window straddles a discontinuity.
+    jump_x = np.abs(np.diff(z, axis=1)) > m.edge_jump * np.minimum(z[:, 1:], z[:, :-1])
+    jump_y = np.abs(np.diff(z, axis=0)) > m.edge_jump * np.minimum(z[1:, :], z[:-1, :])
+    edges = np.zeros_like(invalid)
+    edges[:, 1:] |= jump_x
+    edges[:, :-1] |= jump_x
+    edges[1:, :] |= jump_y
+    edges[:-1, :] |= jump_y
+    out[invalid | edges] = 0.0
+    return out.astype(np.float32)

@@ -1,0 +1,242 @@
+"""Build the evgrasp MuJoCo scene: UR5e + gripper + wrist cameras + table, sponge and cube.
+
+The three MJCF files under ``assets/ur5e`` compile standalone; :func:`build_scene` joins them with
+:class:`mujoco.MjSpec` (arm at the world's ``robot_mount`` site, gripper at the arm's ``flange``)
+and applies :class:`SceneOptions`. The world frame is the UR5e controller base frame.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from evgrasp.assets import asset_path
+from evgrasp.envs.errors import SceneError
+
+ARM_JOINTS: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+ARM_ACTUATORS: tuple[str, ...] = (
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
+)
+GRIPPER_ACTUATOR = "gripper"
+CAMERAS: tuple[str, ...] = ("event_camera", "depth_camera")
+TRANSPARENT_GROUP = 1
+"""Geom group of transparent objects; hidden from the depth render."""
+
+SPONGE_SIZE = (0.30, 0.20, 0.04)
+"""Sponge extent (x, y, z) in [m]."""
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """Scene parameters. Lengths in [m], angles in [rad], light values are MuJoCo intensities.
+
+    Attributes:
+        cube_size: Cube edge length in [m] (default 50 mm acrylic).
+        cube_density: Cube density in [kg/m^3] (PMMA: 1190).
+        cube_xy: Cube centre offset from the sponge centre in the sponge's x/y, in [m].
+        cube_yaw: Cube rotation about world z, in [rad].
+        cube_alpha: Cube opacity in (0, 1); well below 1 for a transparent cube.
+        include_cube: Put a cube on the sponge (False: the empty scene, for false-positive tests).
+        sponge_shade: Sponge reflectance (RGB value) in [0, 0.2]; black sponge is about 0.03.
+        light_intensity: Diffuse intensity of the key light in [0, 2].
+        light_direction: Unit-less (x, y, z) direction the key light points along (z < 0).
+        fill_intensity: Diffuse intensity of the fill light in [0, 1].
+        camera_mount: ``"wrist"`` (eye-in-hand bracket) or ``"overhead"`` (fixed above the sponge).
+        overhead_height: Height of the overhead mount above the table top in [m].
+    """
+
+    cube_size: float = 0.05
+    cube_density: float = 1190.0
+    cube_xy: tuple[float, float] = (0.0, 0.0)
+    cube_yaw: float = 0.0
+    cube_alpha: float = 0.18
+    include_cube: bool = True
+    sponge_shade: float = 0.03
+    light_intensity: float = 0.7
+    light_direction: tuple[float, float, float] = (-0.06, 0.06, -1.0)
+    fill_intensity: float = 0.15
+    camera_mount: Literal["wrist", "overhead"] = "wrist"
+    overhead_height: float = 0.45
+    extra: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def validate(self) -> None:
+        """Raise :class:`SceneError` naming the first out-of-range option."""
+        _check_range("cube_size", self.cube_size, 0.01, 0.085)
+        _check_range("cube_density", self.cube_density, 100.0, 5000.0)
+        _check_range("cube_alpha", self.cube_alpha, 0.0, 1.0)
+        _check_range("sponge_shade", self.sponge_shade, 0.0, 0.2)
+        _check_range("light_intensity", self.light_intensity, 0.0, 2.0)
+        _check_range("fill_intensity", self.fill_intensity, 0.0, 1.0)
+        _check_range("overhead_height", self.overhead_height, 0.15, 2.0)
+        _check_range("cube_yaw", self.cube_yaw, -2 * math.pi, 2 * math.pi)
+        if len(self.cube_xy) != 2:
+            raise SceneError(f"cube_xy must have 2 values, got {len(self.cube_xy)}")
+        half = self.cube_size / 2
+        for axis, value, limit in zip("xy", self.cube_xy, SPONGE_SIZE[:2], strict=True):
+            if not math.isfinite(value) or abs(value) > limit / 2 - half:
+                raise SceneError(
+                    f"cube_xy.{axis}={value} puts the cube off the sponge "
+                    f"(|{axis}| must be <= {limit / 2 - half:.3f} m)"
+                )
+        d = np.asarray(self.light_direction, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or d[2] >= 0:
+            raise SceneError(
+                f"light_direction must be 3 finite values with z < 0, got {d.tolist()}"
+            )
+        if self.camera_mount not in ("wrist", "overhead"):
+            raise SceneError(
+                f"camera_mount must be 'wrist' or 'overhead', got {self.camera_mount!r}"
+            )
+
+    def with_(self, **changes) -> SceneOptions:
+        """A copy with some fields changed (validated)."""
+        out = replace(self, **changes)
+        out.validate()
+        return out
+
+
+def _check_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not isinstance(value, int | float) or not math.isfinite(value) or not lo <= value <= hi:
+        raise SceneError(f"{name}={value!r} is out of range [{lo}, {hi}]")
+
+
+def sponge_top_z() -> float:
+    """Height of the sponge's top face above the table top, in [m]."""
+    return SPONGE_SIZE[2]
+
+
+def _merged_xml() -> str:
+    """One MJCF document: scene.xml with ur5e.xml at ``robot_mount`` and gripper.xml at ``flange``.
+
+    Merged as XML (not MjSpec.attach) so that UR's element names stay unprefixed.
+    """
+    scene = ET.parse(asset_path("ur5e", "scene.xml")).getroot()
+    arm = ET.parse(asset_path("ur5e", "ur5e.xml")).getroot()
+    gripper = ET.parse(asset_path("ur5e", "gripper.xml")).getroot()
+    for part in (arm, gripper):
+        for section in ("default", "asset", "actuator", "equality", "contact"):
+            src = part.find(section)
+            if src is None:
+                continue
+            dst = scene.find(section)
+            if dst is None:
+                dst = ET.SubElement(scene, section)
+            dst.extend(list(src))
+    mount = scene.find("./worldbody/site[@name='robot_mount']")
+    base = arm.find("./worldbody/body[@name='base']")
+    base.set("pos", mount.get("pos", "0 0 0"))
+    scene.find("worldbody").append(base)
+    flange = base.find(".//site[@name='flange']")
+    wrist3 = base.find(".//body[@name='wrist_3_link']")
+    tool = gripper.find("./worldbody/body[@name='gripper_base']")
+    tool.set("pos", flange.get("pos"))
+    wrist3.append(tool)
+    return ET.tostring(scene, encoding="unicode")
+
+
+def build_spec(options: SceneOptions | None = None) -> mujoco.MjSpec:
+    """The scene as an editable :class:`mujoco.MjSpec` (not compiled)."""
+    options = options or SceneOptions()
+    options.validate()
+    spec = mujoco.MjSpec.from_string(_merged_xml())
+    _apply_options(spec, options)
+    return spec
+
+
+def build_scene(options: SceneOptions | None = None) -> mujoco.MjModel:
+    """Compile the full scene. Raises :class:`SceneError` on invalid options."""
+    return build_spec(options).compile()
+
+
+def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
+    half = o.cube_size / 2
+    cube_geom = spec.geom("cube")
+    cube_body = spec.body("cube")
+    if o.include_cube:
+        cube_geom.size = [half, half, half]
+        cube_geom.density = o.cube_density
+        cube_geom.rgba = [0.85, 0.92, 1.0, o.cube_alpha]
+        sponge = spec.body("sponge").pos
+        cube_body.pos = [
+            sponge[0] + o.cube_xy[0],
+            sponge[1] + o.cube_xy[1],
+            sponge[2] + SPONGE_SIZE[2] / 2 + half,
+        ]
+        cube_body.quat = [math.cos(o.cube_yaw / 2), 0.0, 0.0, math.sin(o.cube_yaw / 2)]
+    else:
+        spec.delete(cube_body)
+    spec.geom("sponge").rgba = [o.sponge_shade, o.sponge_shade, o.sponge_shade, 1.0]
+    key = spec.light("key_light")
+    key.diffuse = [o.light_intensity] * 3
+    d = np.asarray(o.light_direction, dtype=float)
+    key.dir = (d / np.linalg.norm(d)).tolist()
+    spec.light("fill_light").diffuse = [o.fill_intensity] * 3
+    if o.camera_mount == "overhead":
+        mount = spec.body("overhead_mount")
+        mount.pos = [mount.pos[0], mount.pos[1], o.overhead_height]
+        for name, y in (("event_camera", -0.03), ("depth_camera", 0.03)):
+            cam = spec.camera(name)
+            copy = mount.add_camera(
+                name=name + "_tmp",
+                pos=[0.0, y, 0.0],
+                quat=[1.0, 0.0, 0.0, 0.0],  # looks straight down; image up = world +y
+                resolution=cam.resolution,
+                sensor_size=cam.sensor_size,
+                focal_pixel=cam.focal_pixel,
+                principal_pixel=cam.principal_pixel,
+            )
+            spec.delete(cam)
+            copy.name = name
+    # Rebuild the home keyframe for the current set of joints (cube removed or moved).
+    for key in list(spec.keys):
+        spec.delete(key)
+    model = spec.compile()
+    qpos = model.qpos0.copy()
+    ctrl = np.zeros(model.nu)
+    for name, q in zip(ARM_JOINTS, HOME_Q, strict=True):
+        qpos[model.joint(name).qposadr[0]] = q
+    for i, name in enumerate(ARM_ACTUATORS):
+        ctrl[model.actuator(name).id] = HOME_Q[i]
+    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist())
+
+
+HOME_Q = np.array([-math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
+"""The ``home`` joint configuration in [rad] (same as ur5e.xml's keyframe)."""
+
+
+def arm_qpos_indices(model: mujoco.MjModel) -> np.ndarray:
+    """qpos addresses of the six arm joints, in UR order. Shape (6,)."""
+    return np.array([model.joint(n).qposadr[0] for n in ARM_JOINTS])
+
+
+def arm_dof_indices(model: mujoco.MjModel) -> np.ndarray:
+    """qvel addresses of the six arm joints, in UR order. Shape (6,)."""
+    return np.array([model.joint(n).dofadr[0] for n in ARM_JOINTS])
+
+
+def arm_actuator_indices(model: mujoco.MjModel) -> np.ndarray:
+    """Actuator ids of the six arm servos, in UR order. Shape (6,)."""
+    return np.array([model.actuator(n).id for n in ARM_ACTUATORS])
+
+
+def reset_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Reset ``data`` to the ``home`` keyframe and run forward kinematics."""
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)

@@ -1,0 +1,27 @@
+"""evgrasp: event-camera static perception and transparent-object grasping with a UR5e.
+
+Importing evgrasp picks a headless OpenGL backend for MuJoCo when none is set and there is no
+display (EGL; Mesa provides it without a GPU), so rendering works on servers and in CI. This must
+happen before :mod:`mujoco` is first imported, which is why it lives here.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__version__ = "0.1.0"
+
+
+def _choose_gl_backend() -> None:
+    """Set ``MUJOCO_GL=egl`` when it is unset and no display is available."""
+    if "MUJOCO_GL" in os.environ:
+        return
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if sys.platform.startswith("linux") and not has_display:
+        os.environ["MUJOCO_GL"] = "egl"
+        # PyOpenGL must use the same platform as MuJoCo's context.
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+_choose_gl_backend()

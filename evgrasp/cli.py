@@ -1,0 +1,80 @@
+"""The ``evgrasp`` command line. Every command that produces numbers accepts ``--json``.
+
+Errors in user input print one line ``evgrasp: error: ...`` to stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import evgrasp
+from evgrasp.io_utils import log, print_json
+
+
+class CliError(Exception):
+    """A user error the CLI reports in one line."""
+
+
+def _cmd_render(args: argparse.Namespace) -> dict:
+    from evgrasp.envs.render_job import render_views
+    from evgrasp.envs.scene import SceneOptions
+
+    options = SceneOptions(camera_mount=args.mount)
+    options.validate()
+    result = render_views(Path(args.out), options, seed=args.seed)
+    if not args.json:
+        for name, path in result["files"].items():
+            print(f"{name}: {path}")
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="evgrasp", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"evgrasp {evgrasp.__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("render", help="render the scene from both cameras and write PNGs")
+    p.add_argument("--out", default="evgrasp_render", help="output folder")
+    p.add_argument("--mount", choices=["wrist", "overhead"], default="wrist")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_render)
+
+    _register_optional_commands(sub)
+    return parser
+
+
+def _register_optional_commands(sub) -> None:
+    """Commands defined by the subpackages (imported lazily so ``--help`` stays fast)."""
+    import importlib
+
+    for module in _COMMAND_MODULES:
+        importlib.import_module(module).register(sub)
+
+
+_COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], dict | None] = args.func
+    try:
+        result = func(args)
+    except KeyboardInterrupt:
+        log("evgrasp: interrupted")
+        return 130
+    except (CliError, ValueError, OSError) as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"evgrasp: error: {message}\n")
+        return 2
+    if getattr(args, "json", False) and result is not None:
+        print_json(result)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

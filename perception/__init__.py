@@ -1,0 +1,1 @@
+"""Perception: event-camera emulation, event I/O, calibration and detection."""
