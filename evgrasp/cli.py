@@ -55,7 +55,7 @@ def _register_optional_commands(sub) -> None:
         importlib.import_module(module).register(sub)
 
 
-_COMMAND_MODULES: tuple[str, ...] = ()
+_COMMAND_MODULES: tuple[str, ...] = ("evgrasp.perception.events.cli", "evgrasp.bench")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,355 @@
+"""The event-camera emulator: radiance images in, Prophesee-like events out.
+
+Two paths share the pixel model of :mod:`.pixel` and one per-pixel state (present log level,
+level minus memorised level, last event time):
+
+* :meth:`EventEmulator.step` — the **signal path** for a moving scene: one rendered frame per
+  call; the log level is interpolated linearly between frames, so threshold crossings get
+  timestamps inside the frame interval (no clumping at frame times); noise events are drawn
+  from the same hazards, by time rescaling.
+* :meth:`EventEmulator.static` / :meth:`EventEmulator.accumulate_static` — the **fast static
+  path** (:mod:`.static`) for an interval in which the scene does not change.
+
+Lens distortion of the preset is applied to the rendered (pinhole) radiance by remapping, so
+renders made with the preset's pinhole intrinsics come out as the real camera would see them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import cv2
+import numpy as np
+
+from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.pixel import (
+    SensorInstance,
+    noise_rates,
+    photoreceptor_bandwidth,
+)
+from evgrasp.perception.events.presets import SensorPreset, get_preset
+from evgrasp.perception.events.radiometry import check_image, photoelectron_rate
+from evgrasp.perception.events.static import sample_static
+from evgrasp.perception.events.types import EVENT_DTYPE
+
+MAX_CHUNK_EVENTS = 2_000_000
+"""Upper bound on the events of one static chunk (bounds peak memory)."""
+
+
+def distortion_maps(preset: SensorPreset) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.remap`` maps from the pinhole image to the distorted sensor image. (H, W) each."""
+    h, w = preset.height, preset.width
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+    # For each distorted sensor pixel, the undistorted ray, re-projected with the same K.
+    und = cv2.undistortPoints(pts, preset.K, preset.dist_coeffs, P=preset.K)
+    map_xy = und.reshape(h, w, 2).astype(np.float32)
+    return map_xy[..., 0].copy(), map_xy[..., 1].copy()
+
+
+class EventEmulator:
+    """An emulated event camera.
+
+    Args:
+        preset: Preset name or :class:`SensorPreset` (default ``"evk1-vga"``).
+        scene_lux: Illuminance on the scene in [lux] for which image value 1.0 is a white
+            Lambertian surface (default: the preset's "thesis lab" value).
+        seed: Seed of the sensor instance (mismatch) and of all noise draws.
+        distortion: Apply the preset's lens distortion to input images.
+    """
+
+    def __init__(
+        self,
+        preset: str | SensorPreset = "evk1-vga",
+        *,
+        scene_lux: float | None = None,
+        seed: int = 0,
+        distortion: bool = True,
+    ) -> None:
+        self.preset = get_preset(preset)
+        self.preset.pixel.validate()
+        lux = self.preset.scene_lux if scene_lux is None else scene_lux
+        if not isinstance(lux, int | float) or not math.isfinite(lux) or lux <= 0:
+            raise EventError(f"scene_lux must be a positive number, got {lux!r}")
+        self.scene_lux = float(lux)
+        sensor_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
+        self.sensor = SensorInstance.sample(
+            (self.preset.height, self.preset.width),
+            self.preset.pixel,
+            np.random.default_rng(sensor_seq),
+        )
+        self.rng = np.random.default_rng(noise_seq)
+        self._maps = distortion_maps(self.preset) if distortion and self._distorted() else None
+        self.t = 0.0
+        self._level: np.ndarray | None = None
+        self._lam: np.ndarray | None = None
+        n = self.preset.width * self.preset.height
+        self._diff = np.zeros(n)
+        self._t_last = np.full(n, -np.inf)
+        self._budget_on = self.rng.standard_exponential(n)
+        self._budget_off = self.rng.standard_exponential(n)
+        s = self.sensor
+        self._theta_on = s.theta_on.ravel()
+        self._theta_off = s.theta_off.ravel()
+        self._leak = s.leak.ravel()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Sensor shape (H, W)."""
+        return self.preset.height, self.preset.width
+
+    def _distorted(self) -> bool:
+        return self.preset.k1 != 0 or self.preset.k2 != 0
+
+    # ----------------------------------------------------------------------------- inputs
+    def photocurrent(self, image: np.ndarray) -> np.ndarray:
+        """Photocurrent [e-/s] per sensor pixel for a linear radiance image. Shape (H, W)."""
+        img = check_image(image)
+        if img.shape[:2] != self.shape:
+            raise EventError(
+                f"image must be {self.preset.width}x{self.preset.height} for preset "
+                f"{self.preset.name!r}, got {img.shape[1]}x{img.shape[0]}"
+            )
+        p = self.preset
+        lam = photoelectron_rate(img, self.scene_lux, p.optics, 0.0).astype(np.float32)
+        if self._maps is not None:
+            lam = cv2.remap(lam, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return lam.astype(np.float64) + p.pixel.dark_current
+
+    def reset(self, image: np.ndarray, t: float = 0.0) -> None:
+        """Start at time ``t`` [s] with the pixels adapted to ``image`` (no pending events)."""
+        lam = self.photocurrent(image)
+        self._lam = lam.ravel()
+        self._level = np.log(self._lam)
+        self._diff[:] = 0.0
+        self._t_last[:] = -np.inf
+        self.t = float(t)
+
+    # ----------------------------------------------------------------------- static path
+    def static(
+        self, image: np.ndarray, duration: float, max_chunk_events: int = MAX_CHUNK_EVENTS
+    ) -> Iterator[np.ndarray]:
+        """Events of a static scene over ``duration`` [s], as sorted chunks (an iterator).
+
+        The scene changes to ``image`` at the present time; the photoreceptor settles through
+        the signal path first, then the rest is sampled directly.
+        """
+        duration = _check_duration(duration)
+        t_end = self.t + duration
+        lam = self.photocurrent(image).ravel()
+        if self._level is None:
+            self.reset(image, self.t)
+        else:
+            settle = self._settle_time(lam)
+            if settle > 0 and np.max(np.abs(np.log(lam) - self._level)) > 1e-3:
+                settle = min(settle, duration)
+                ev = self._signal(lam, self.t + settle)
+                if len(ev):
+                    yield ev
+                # Snap to the settled level; the remaining error is below exp(-5).
+                target = np.log(lam)
+                self._diff += target - self._level
+                self._level = target
+        self._lam = lam
+        r_on, r_off = noise_rates(lam, _flat(self.sensor), self.preset.pixel)
+        total_rate = float(np.sum(r_on + r_off + self._leak))
+        chunk = max(1e-3, max_chunk_events / max(total_rate, 1e-9))
+        while self.t < t_end - 1e-12:
+            t1 = min(self.t + chunk, t_end)
+            out = sample_static(
+                r_on, r_off, self._leak, self._theta_on, self.preset.pixel.refractory,
+                self._diff, self._t_last, self.t, t1, self.rng,
+            )  # fmt: skip
+            self.t = t1
+            yield self._to_events(out.t, out.index, out.on)
+
+    def accumulate_static(self, image: np.ndarray, duration: float) -> np.ndarray:
+        """ON and OFF counts of a static scene over ``duration`` [s]. Shape (2, H, W), int32.
+
+        Same statistics as summing :meth:`static`, without sorting or materialising events.
+        """
+        duration = _check_duration(duration)
+        t_end = self.t + duration
+        counts = np.zeros((2, self.shape[0] * self.shape[1]), dtype=np.int64)
+        lam = self.photocurrent(image).ravel()
+        if self._level is None:
+            self.reset(image, self.t)
+        elif np.max(np.abs(np.log(lam) - self._level)) > 1e-3:
+            ev = self._signal(lam, self.t + min(self._settle_time(lam), duration))
+            _add_counts(counts, ev, self.shape[1])
+            target = np.log(lam)
+            self._diff += target - self._level
+            self._level = target
+        self._lam = lam
+        r_on, r_off = noise_rates(lam, _flat(self.sensor), self.preset.pixel)
+        total_rate = float(np.sum(r_on + r_off + self._leak))
+        chunk = max(1e-3, 4 * MAX_CHUNK_EVENTS / max(total_rate, 1e-9))
+        while self.t < t_end - 1e-12:
+            t1 = min(self.t + chunk, t_end)
+            out = sample_static(
+                r_on, r_off, self._leak, self._theta_on, self.preset.pixel.refractory,
+                self._diff, self._t_last, self.t, t1, self.rng, counts_only=True,
+            )  # fmt: skip
+            counts += out.counts
+            self.t = t1
+        return counts.reshape(2, *self.shape).astype(np.int32)
+
+    def _settle_time(self, lam: np.ndarray) -> float:
+        f = photoreceptor_bandwidth(np.min(lam), self.preset.pixel)
+        return float(5.0 / (2 * np.pi * max(float(f), 1e-3)))
+
+    # ----------------------------------------------------------------------- signal path
+    def step(self, image: np.ndarray, t_end: float) -> np.ndarray:
+        """Advance to ``t_end`` [s] with the scene reaching ``image`` then (moving scene).
+
+        Returns the events of the interval, sorted by time.
+        """
+        if not math.isfinite(t_end) or t_end <= self.t:
+            raise EventError(f"t_end={t_end} must be after the present time {self.t}")
+        lam = self.photocurrent(image).ravel()
+        if self._level is None:
+            self.reset(image, t_end)
+            return np.zeros(0, dtype=EVENT_DTYPE)
+        ev = self._signal(lam, t_end)
+        self._lam = lam
+        return ev
+
+    def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
+        """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat)."""
+        p = self.preset.pixel
+        t_a, span = self.t, t_end - self.t
+        alpha = 1.0 - np.exp(-2.0 * np.pi * photoreceptor_bandwidth(lam, p) * span)
+        dlevel = alpha * (np.log(lam) - self._level)
+        slope = dlevel / span + self._leak * self._theta_on  # d(diff)/dt, constant in the frame
+        # Noise: the hazards of the new photocurrent, by time rescaling of unit budgets.
+        r_on, r_off = noise_rates(lam, _flat(self.sensor), p)
+        start = np.maximum(t_a, self._t_last + p.refractory)
+        active = np.maximum(t_end - start, 0.0)
+        self._budget_on -= r_on * active
+        self._budget_off -= r_off * active
+        fire_on = self._budget_on <= 0
+        fire_off = (self._budget_off <= 0) & ~fire_on
+        noisy = np.flatnonzero(fire_on | fire_off)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rate = np.where(fire_on[noisy], r_on[noisy], r_off[noisy])
+            budget = np.where(fire_on[noisy], self._budget_on[noisy], self._budget_off[noisy])
+            t_noise = np.clip(t_end + budget / rate, start[noisy], t_end)
+        self._budget_on[fire_on] = self.rng.standard_exponential(int(fire_on.sum()))
+        self._budget_off[fire_off | (self._budget_off <= 0)] = self.rng.standard_exponential(
+            int((fire_off | (self._budget_off <= 0)).sum())
+        )
+        # Threshold crossings of the linear diff; pixels with a noise event are split there.
+        diff_end = self._diff + slope * span
+        cand = (diff_end >= self._theta_on) | (diff_end <= -self._theta_off)
+        cand |= (self._diff >= self._theta_on) | (self._diff <= -self._theta_off)
+        cand[noisy] = False
+        parts = [self._crossings(np.flatnonzero(cand), self._diff, slope, t_a, t_end)]
+        quiet = ~cand
+        quiet[noisy] = False
+        self._diff[quiet] = diff_end[quiet]
+        if noisy.size:
+            parts.append(self._noise_split(noisy, t_noise, fire_on[noisy], slope, t_a, t_end))
+        self._level = self._level + dlevel
+        self.t = t_end
+        t = np.concatenate([q[0] for q in parts])
+        idx = np.concatenate([q[1] for q in parts])
+        on = np.concatenate([q[2] for q in parts])
+        return self._to_events(t, idx, on)
+
+    def _noise_split(self, pix, t_noise, pol, slope, t_a, t_end):
+        """Crossings before a noise event, the noise event (resetting diff), crossings after."""
+        diff0 = self._diff.copy()
+        before = self._crossings(pix, diff0, slope, t_a, t_noise)
+        # The noise event fires unless a crossing event's refractory period still holds it.
+        ok = t_noise >= self._t_last[pix] + self.preset.pixel.refractory
+        self._diff[pix] = diff0[pix]
+        fired = pix[ok]
+        self._t_last[fired] = t_noise[ok]
+        self._diff[fired] = 0.0
+        after = self._crossings(pix, self._diff, slope, t_noise, t_end)
+        return (
+            np.concatenate([before[0], t_noise[ok], after[0]]),
+            np.concatenate([before[1], fired, after[1]]),
+            np.concatenate([before[2], pol[ok], after[2]]),
+        )
+
+    def _crossings(self, pix, diff, slope, t_s, t_e):
+        """Threshold crossings of ``diff + slope * (t - t_s)`` for pixels ``pix`` in [t_s, t_e].
+
+        Updates diff and last-event times of those pixels. ``t_s``/``t_e`` are scalars or
+        per-pixel arrays aligned with ``pix``.
+        """
+        empty = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool))
+        if pix.size == 0:
+            return empty
+        R = self.preset.pixel.refractory
+        t_s = np.broadcast_to(np.asarray(t_s, dtype=np.float64), pix.shape)
+        t_e = np.broadcast_to(np.asarray(t_e, dtype=np.float64), pix.shape)
+        d0, s = diff[pix], slope[pix]
+        d1 = d0 + s * (t_e - t_s)
+        th_on, th_off = self._theta_on[pix], self._theta_off[pix]
+        up = d1 >= 0
+        th = np.where(up, th_on, th_off)
+        # Count of threshold levels passed (levels k * theta, k >= 1, in the direction of motion).
+        reach = np.where(up, np.maximum(d0, d1), -np.minimum(d0, d1))
+        k = np.floor(reach / th).astype(np.int64)
+        k = np.maximum(k, 0)
+        seg = np.repeat(np.arange(pix.size), k)
+        if seg.size == 0:
+            diff[pix] = d1
+            return empty
+        j = np.arange(seg.size) - np.repeat(np.cumsum(k) - k, k) + 1  # 1..k within segment
+        sign = np.where(up[seg], 1.0, -1.0)
+        level = sign * j * th[seg]
+        d0s, ss = d0[seg], s[seg]
+        pending = np.where(up[seg], d0s >= level, d0s <= level)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(pending | (ss == 0), 0.0, (level - d0s) / ss)
+        t_cross = t_s[seg] + np.clip(frac, 0.0, None)
+        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = last event; as a segmented cummax.
+        big = 1e7
+        base = np.maximum(self._t_last[pix], -big / 4)[seg]
+        a = np.maximum(t_cross - j * R, base) + seg * big
+        t_ev = np.maximum.accumulate(a) - seg * big + j * R
+        keep = t_ev <= t_e[seg]
+        n_kept = np.bincount(seg[keep], minlength=pix.size)
+        diff[pix] = d1 - np.where(up, 1.0, -1.0) * n_kept * th
+        last = np.full(pix.size, -np.inf)
+        np.maximum.at(last, seg[keep], t_ev[keep])
+        has = n_kept > 0
+        self._t_last[pix[has]] = last[has]
+        return t_ev[keep], pix[seg[keep]], up[seg[keep]]
+
+    # ------------------------------------------------------------------------------ output
+    def _to_events(self, t: np.ndarray, index: np.ndarray, on: np.ndarray) -> np.ndarray:
+        ev = np.empty(len(t), dtype=EVENT_DTYPE)
+        ev["t"] = np.floor(t * 1e6).astype(np.int64)
+        w = self.shape[1]
+        ev["x"] = index % w
+        ev["y"] = index // w
+        ev["p"] = on
+        return ev[np.argsort(ev["t"], kind="stable")]
+
+
+def _flat(sensor: SensorInstance) -> SensorInstance:
+    return SensorInstance(
+        sensor.theta_on.ravel(),
+        sensor.theta_off.ravel(),
+        sensor.gain.ravel(),
+        sensor.leak.ravel(),
+        sensor.hot.ravel(),
+    )
+
+
+def _check_duration(duration: float) -> float:
+    if not isinstance(duration, int | float) or not math.isfinite(duration) or duration <= 0:
+        raise EventError(f"duration must be a positive number of seconds, got {duration!r}")
+    return float(duration)
+
+
+def _add_counts(counts: np.ndarray, ev: np.ndarray, width: int) -> None:
+    idx = ev["y"].astype(np.int64) * width + ev["x"]
+    on = ev["p"] == 1
+    counts[0] += np.bincount(idx[on], minlength=counts.shape[1])
+    counts[1] += np.bincount(idx[~on], minlength=counts.shape[1])

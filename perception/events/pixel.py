@@ -1,0 +1,293 @@
+"""The event-pixel model, and the reference simulation that defines it.
+
+One pixel, following the DVS / Prophesee pixel (Lichtsteiner et al. 2008; Posch et al. 2011):
+
+* **Photocurrent** ``lam`` in [e-/s]: photo-electrons plus dark current ``I_d``. The dark
+  current keeps the log defined in the dark and sets the noise floor there.
+* **Photoreceptor.** The pixel follows ``log(lam)`` through a first-order low-pass whose
+  bandwidth rises with photocurrent, ``f_pr = f_pr_max * lam / (lam + lam_pr)``: dim pixels are
+  slow (motion blur in the dark). ``L`` is the filtered log level.
+* **Change detector.** The pixel memorises a level ``m``; it fires ON when ``L - m >= theta_on``
+  and OFF when ``L - m <= -theta_off``, then moves ``m`` by one threshold. Thresholds differ
+  from pixel to pixel (mismatch, fixed per sensor instance). After any event the pixel is blind
+  for the refractory period.
+* **Leak.** Junction leakage drifts ``m`` down at ``leak * theta_on`` per second, so a pixel in a
+  static scene fires ON "leak events" at about ``leak`` Hz (log-normal spread across pixels);
+  these dominate in bright light (about 0.1 Hz, ON only, on Prophesee Gen3 sensors).
+* **Shot noise (photon discreteness).** Within one noise time constant ``tau = 1/(2 pi f_n)``
+  the pixel collects ``N = lam * tau`` electrons, Poisson distributed, so its log level jitters
+  by about ``1/sqrt(N)`` per ``tau``: a random walk in the log domain with variance rate
+  ``D = 1 / (N tau) = (2 pi f_n)^2 / lam`` [1/s]. A driftless random walk started at the
+  memorised level leaves the band (-theta_off, theta_on) after on average
+  ``theta_on * theta_off / D`` seconds, through the ON side with probability
+  ``theta_off / (theta_on + theta_off)``. Hence the noise hazards
+
+      r_on  = g * D / (theta_on  * (theta_on + theta_off))
+      r_off = g * D / (theta_off * (theta_on + theta_off))
+
+  with a per-pixel gain ``g`` (log-normal). Darker pixels (smaller ``lam``) fire more, both
+  polarities; this is the thesis's static sensitivity ``S_s ~ (1/theta) ln(1 + dN/N) / dt``
+  carried to second order. ``f_n`` is the noise bandwidth of the front end: it rises with
+  photocurrent and saturates (``f_n = f_n_max * lam / (lam^k + lam_n^k)^(1/k)``), which gives a
+  noise peak near ``lam_n`` (set by the dark current and the front-end bias) and a monotone
+  fall above it. A noise event resets the memorised level to the present level (``m = L``).
+* **Hot pixels**: a small fraction with a large extra hazard, both polarities.
+
+:func:`simulate_reference` steps this model in small time steps and defines its meaning; the
+fast paths (:mod:`evgrasp.perception.events.static` and the signal path of the emulator) sample
+the same processes directly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.types import EVENT_DTYPE
+
+
+@dataclass(frozen=True)
+class PixelParams:
+    """Parameters of the pixel model. Rates in [Hz], currents in [e-/s], times in [s].
+
+    Attributes:
+        theta_on: Mean ON contrast threshold (log units).
+        theta_off: Mean OFF contrast threshold (log units).
+        theta_mismatch: Relative per-pixel threshold spread (std / mean).
+        dark_current: Dark current in [e-/s].
+        noise_bandwidth_max: Saturated noise bandwidth ``f_n_max`` in [Hz].
+        noise_corner: Photocurrent ``lam_n`` at which ``f_n`` saturates, in [e-/s].
+        bandwidth_order: Sharpness ``k`` of the saturation (1 = first order).
+        noise_gain_sigma: Log-normal sigma of the per-pixel noise gain ``g``.
+        photoreceptor_bandwidth_max: ``f_pr_max`` in [Hz] (signal path).
+        photoreceptor_corner: ``lam_pr`` in [e-/s].
+        refractory: Refractory period in [s].
+        leak_rate: Median leak-event rate in [Hz].
+        leak_sigma: Log-normal sigma of the leak rate across pixels.
+        hot_fraction: Fraction of hot pixels.
+        hot_rate: Median extra event rate of a hot pixel in [Hz] (both polarities).
+    """
+
+    theta_on: float = 0.20
+    theta_off: float = 0.27
+    theta_mismatch: float = 0.05
+    dark_current: float = 2000.0
+    noise_bandwidth_max: float = 17.0
+    noise_corner: float = 2000.0
+    bandwidth_order: float = 1.0
+    noise_gain_sigma: float = 0.5
+    photoreceptor_bandwidth_max: float = 3000.0
+    photoreceptor_corner: float = 2.0e6
+    refractory: float = 1.0e-3
+    leak_rate: float = 0.1
+    leak_sigma: float = 0.5
+    hot_fraction: float = 1.0e-4
+    hot_rate: float = 50.0
+
+    def validate(self) -> None:
+        """Raise :class:`EventError` naming the first invalid parameter."""
+        positive = [
+            "theta_on",
+            "theta_off",
+            "noise_bandwidth_max",
+            "noise_corner",
+            "bandwidth_order",
+            "photoreceptor_bandwidth_max",
+            "photoreceptor_corner",
+        ]
+        for name in positive:
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise EventError(f"pixel parameter {name}={value} must be positive")
+        non_negative = [
+            "theta_mismatch",
+            "dark_current",
+            "noise_gain_sigma",
+            "refractory",
+            "leak_rate",
+            "leak_sigma",
+            "hot_fraction",
+            "hot_rate",
+        ]
+        for name in non_negative:
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise EventError(f"pixel parameter {name}={value} must be >= 0")
+        if self.hot_fraction > 1:
+            raise EventError(f"pixel parameter hot_fraction={self.hot_fraction} must be <= 1")
+
+
+def noise_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
+    """Front-end noise bandwidth ``f_n`` in [Hz] for photocurrent ``lam`` in [e-/s]."""
+    k = p.bandwidth_order
+    lam = np.asarray(lam, dtype=np.float64)
+    return p.noise_bandwidth_max * lam / (lam**k + p.noise_corner**k) ** (1.0 / k)
+
+
+def log_diffusion(lam: np.ndarray, p: PixelParams) -> np.ndarray:
+    """Variance rate ``D = (2 pi f_n)^2 / lam`` of the log level, in [1/s]."""
+    lam = np.maximum(np.asarray(lam, dtype=np.float64), 1e-9)
+    return (2.0 * np.pi * noise_bandwidth(lam, p)) ** 2 / lam
+
+
+def photoreceptor_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
+    """Photoreceptor (signal) bandwidth ``f_pr`` in [Hz]."""
+    lam = np.asarray(lam, dtype=np.float64)
+    return p.photoreceptor_bandwidth_max * lam / (lam + p.photoreceptor_corner)
+
+
+@dataclass
+class SensorInstance:
+    """Per-pixel parameters fixed for one physical sensor (mismatch). Arrays of shape (H, W).
+
+    Attributes:
+        theta_on: ON thresholds (log units).
+        theta_off: OFF thresholds (log units).
+        gain: Shot-noise gain ``g`` (unitless).
+        leak: Leak-event rate in [Hz].
+        hot: Extra hazard of hot pixels in [Hz] (0 elsewhere), split evenly between polarities.
+    """
+
+    theta_on: np.ndarray
+    theta_off: np.ndarray
+    gain: np.ndarray
+    leak: np.ndarray
+    hot: np.ndarray
+
+    @classmethod
+    def sample(
+        cls, shape: tuple[int, int], p: PixelParams, rng: np.random.Generator
+    ) -> SensorInstance:
+        """Draw a sensor's mismatch from ``rng`` (same seed, same sensor)."""
+        p.validate()
+        floor = 0.25  # thresholds never fall below a quarter of nominal
+        th_on = p.theta_on * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
+        th_off = p.theta_off * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
+        gain = np.exp(p.noise_gain_sigma * rng.standard_normal(shape))
+        leak = p.leak_rate * np.exp(p.leak_sigma * rng.standard_normal(shape))
+        hot = np.zeros(shape)
+        is_hot = rng.random(shape) < p.hot_fraction
+        hot[is_hot] = p.hot_rate * np.exp(0.5 * rng.standard_normal(int(is_hot.sum())))
+        return cls(th_on, th_off, gain, leak, hot)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.theta_on.shape
+
+
+def noise_rates(
+    lam: np.ndarray, sensor: SensorInstance, p: PixelParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shot-noise (plus hot-pixel) hazards ``(r_on, r_off)`` in [Hz]. Shapes as ``lam``."""
+    d = sensor.gain * log_diffusion(lam, p)
+    band = sensor.theta_on + sensor.theta_off
+    r_on = d / (sensor.theta_on * band) + 0.5 * sensor.hot
+    r_off = d / (sensor.theta_off * band) + 0.5 * sensor.hot
+    return r_on, r_off
+
+
+def expected_static_rates(
+    lam: np.ndarray, sensor: SensorInstance, p: PixelParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean ON and OFF event rates [Hz] of pixels in a static scene (renewal theory).
+
+    An inter-event interval is ``min(R + Exp(r), max(1/leak, R))``; its mean is
+    ``R + (1 - exp(-r c)) / r`` with ``c = max(1/leak - R, 0)``; the interval ends in a leak
+    event (ON) with probability ``exp(-r c)``.
+    """
+    r_on, r_off = noise_rates(lam, sensor, p)
+    r = r_on + r_off
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cap = np.where(sensor.leak > 0, np.maximum(1.0 / sensor.leak - p.refractory, 0.0), np.inf)
+        p_leak = np.exp(-r * cap)
+        mean_wait = np.where(r > 0, (1 - p_leak) / r, cap)
+    mean_interval = p.refractory + mean_wait
+    total = 1.0 / mean_interval
+    frac_on = p_leak + (1 - p_leak) * np.where(r > 0, r_on / np.maximum(r, 1e-300), 0.0)
+    return total * frac_on, total * (1 - frac_on)
+
+
+def simulate_reference(
+    lam_at: Callable[[float], np.ndarray],
+    t0: float,
+    t1: float,
+    dt: float,
+    sensor: SensorInstance,
+    p: PixelParams,
+    rng: np.random.Generator,
+    level: np.ndarray | None = None,
+) -> np.ndarray:
+    """Step the pixel model from ``t0`` to ``t1`` [s] in steps of ``dt`` [s] (the definition).
+
+    Args:
+        lam_at: Photocurrent image [e-/s] at time t, shape (H, W).
+        t0: Start time in [s]; the memorised level starts equal to the present level.
+        t1: End time in [s].
+        dt: Step in [s]; must not exceed the refractory period (one event per step at most).
+        sensor: Per-pixel mismatch.
+        p: Pixel parameters.
+        rng: Source of every random draw.
+        level: Initial filtered log level ``L`` (defaults to ``log(lam_at(t0))``).
+
+    Returns:
+        Events sorted by time, dtype :data:`EVENT_DTYPE`.
+    """
+    if dt <= 0 or (p.refractory > 0 and dt > p.refractory):
+        raise EventError(f"dt={dt} must be in (0, refractory={p.refractory}]")
+    h, w = sensor.shape
+    L = np.log(lam_at(t0)).astype(np.float64) if level is None else level.astype(np.float64)
+    mem = L.copy()
+    t_last = np.full((h, w), -np.inf)
+    out_t, out_x, out_y, out_p = [], [], [], []
+    n_steps = math.ceil((t1 - t0) / dt - 1e-9)
+    for k in range(n_steps):
+        t_prev, t = t0 + k * dt, min(t0 + (k + 1) * dt, t1)
+        step = t - t_prev
+        lam = lam_at(t)
+        # Photoreceptor low-pass toward log(lam), exact for a constant input over the step.
+        alpha = 1.0 - np.exp(-2.0 * np.pi * photoreceptor_bandwidth(lam, p) * step)
+        L += alpha * (np.log(lam) - L)
+        mem -= sensor.leak * sensor.theta_on * step
+        ready = (t - t_last) >= p.refractory
+        diff = L - mem
+        on_sig = ready & (diff >= sensor.theta_on)
+        off_sig = ready & (diff <= -sensor.theta_off) & ~on_sig
+        r_on, r_off = noise_rates(lam, sensor, p)
+        p_on = 1.0 - np.exp(-r_on * step)
+        p_off = 1.0 - np.exp(-r_off * step)
+        u = rng.random((h, w))
+        free = ready & ~on_sig & ~off_sig
+        n_on = free & (u < p_on)
+        n_off = free & ~n_on & (u < p_on + p_off)
+        mem[on_sig] += sensor.theta_on[on_sig]
+        mem[off_sig] -= sensor.theta_off[off_sig]
+        noise = n_on | n_off
+        mem[noise] = L[noise]
+        fired = on_sig | off_sig | noise
+        if not fired.any():
+            continue
+        ys, xs = np.nonzero(fired)
+        # Noise events fall uniformly inside the step; threshold crossings at its end.
+        times = np.where(noise[ys, xs], t_prev + rng.random(len(ys)) * step, t)
+        t_last[ys, xs] = times
+        out_t.append(times)
+        out_x.append(xs)
+        out_y.append(ys)
+        out_p.append((on_sig | n_on)[ys, xs])
+    return _pack(out_t, out_x, out_y, out_p)
+
+
+def _pack(ts: list, xs: list, ys: list, ps: list) -> np.ndarray:
+    if not ts:
+        return np.zeros(0, dtype=EVENT_DTYPE)
+    t = np.concatenate(ts)
+    ev = np.empty(len(t), dtype=EVENT_DTYPE)
+    ev["t"] = np.floor(t * 1e6).astype(np.int64)
+    ev["x"] = np.concatenate(xs)
+    ev["y"] = np.concatenate(ys)
+    ev["p"] = np.concatenate(ps)
+    return ev[np.argsort(ev["t"], kind="stable")]

@@ -1,0 +1,130 @@
+"""Calibrated sensor presets.
+
+``evk1-vga`` is a Prophesee EVK1-VGA (Gen3, 640 x 480, 15 um pixels) as the thesis measured it:
+intrinsics fx 552, fy 568, cx 311, cy 251 and distortion k1 0.022, k2 -0.24 (thesis table 2).
+Its noise is set to match measurements of a Gen3-class sensor under a uniform field at the
+sensor: median about 5.0 Hz ON and 3.7 Hz OFF per pixel at 0.1 lux (inter-quartile 3.3-7.2 Hz
+ON), and about 0.1 Hz, ON only (leak), at 161 and 3000 lux. The ON/OFF ratio 5.0/3.7 fixes
+theta_off / theta_on = 1.35 (see :mod:`.pixel`); the saturated noise bandwidth f_n_max = 17 Hz
+then gives the 0.1-lux rates; the spread fixes the gain sigma (0.5 plus threshold mismatch).
+Fill factor 0.25 and QE 0.3 are typical front-illuminated DVS values (Posch et al. 2011 report
+a 30 % fill factor for ATIS; Gen3 documentation quotes > 25 %). Dark current 2000 e-/s (0.3 fA)
+is an assumption of the same order as published DVS dark currents.
+
+``prophesee-hd`` is an IMX636-class HD sensor (1280 x 720, 4.86 um, back-illuminated). Its
+parameters reproduce the shape measured for such a sensor viewing a display: static noise rising
+from about 0.2 ev/px/s near 0.08 lux to a peak of about 1.3 near 1.5-2 lux and falling to about
+0.15 at 18 lux, with strongly over-dispersed per-pixel counts (gain sigma 0.95: variance about
+3x the mean over 1 s at mid gray).
+
+``thesis_lab`` is the one lighting preset used by the experiments, calibration and detection:
+the illuminance for which a white surface renders as 1.0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.pixel import PixelParams
+from evgrasp.perception.events.radiometry import Optics
+
+THESIS_LAB_LUX = 150.0
+"""Scene illuminance of the "thesis lab" preset, in [lux] (a dim indoor lab)."""
+
+
+@dataclass(frozen=True)
+class SensorPreset:
+    """A camera: geometry, lens, distortion and pixel model.
+
+    Attributes:
+        name: Preset name.
+        width: Image width in [px].
+        height: Image height in [px].
+        fx: Focal length x in [px].
+        fy: Focal length y in [px].
+        cx: Principal point x in [px] (OpenCV convention).
+        cy: Principal point y in [px].
+        k1: Radial distortion k1 (OpenCV model).
+        k2: Radial distortion k2.
+        optics: Lens and pixel radiometry.
+        pixel: Pixel model parameters.
+        scene_lux: Default scene illuminance in [lux].
+    """
+
+    name: str
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    k1: float = 0.0
+    k2: float = 0.0
+    optics: Optics = field(default_factory=Optics)
+    pixel: PixelParams = field(default_factory=PixelParams)
+    scene_lux: float = THESIS_LAB_LUX
+
+    @property
+    def K(self) -> np.ndarray:
+        """Camera matrix (OpenCV). Shape (3, 3)."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """OpenCV distortion vector (k1, k2, p1, p2, k3). Shape (5,)."""
+        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
+
+    def with_(self, **changes) -> SensorPreset:
+        return replace(self, **changes)
+
+
+EVK1_VGA = SensorPreset(
+    name="evk1-vga",
+    width=640,
+    height=480,
+    fx=552.0,
+    fy=568.0,
+    cx=311.0,
+    cy=251.0,
+    k1=0.022,
+    k2=-0.24,
+    optics=Optics(pixel_pitch=15e-6, fill_factor=0.25, quantum_efficiency=0.3),
+    pixel=PixelParams(),
+)
+
+PROPHESEE_HD = SensorPreset(
+    name="prophesee-hd",
+    width=1280,
+    height=720,
+    fx=1030.0,
+    fy=1030.0,
+    cx=639.5,
+    cy=359.5,
+    optics=Optics(pixel_pitch=4.86e-6, fill_factor=0.77, quantum_efficiency=0.6),
+    pixel=PixelParams(
+        theta_on=0.25,
+        theta_off=0.25,
+        dark_current=500.0,
+        noise_bandwidth_max=21.0,
+        noise_corner=1.6e5,
+        bandwidth_order=2.0,
+        noise_gain_sigma=0.95,
+        leak_rate=0.02,
+        hot_fraction=0.0,
+    ),
+)
+
+PRESETS: dict[str, SensorPreset] = {p.name: p for p in (EVK1_VGA, PROPHESEE_HD)}
+
+
+def get_preset(name: str | SensorPreset) -> SensorPreset:
+    """Look up a preset by name (or pass one through). Raises :class:`EventError` if unknown."""
+    if isinstance(name, SensorPreset):
+        return name
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise EventError(f"unknown preset {name!r}; known: {', '.join(sorted(PRESETS))}") from None
