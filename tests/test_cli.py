@@ -1,0 +1,89 @@
+"""The README's main job for now: ``evgrasp render`` writes PNGs from both cameras."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+
+import cv2
+
+
+def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    """Run the CLI of the installed package (from a folder without a source checkout)."""
+    return subprocess.run(
+        [sys.executable, "-m", "evgrasp.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd or tempfile.gettempdir(),
+    )
+
+
+def test_render_writes_pngs_and_json(tmp_path) -> None:
+    out = tmp_path / "render"
+    proc = run_cli("render", "--out", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for name in ("event_camera", "depth_camera", "depth", "external"):
+        img = cv2.imread(result["files"][name])
+        assert img is not None and img.std() > 5, f"{name}.png is blank"
+    assert cv2.imread(str(out / "event_camera.png")).shape == (480, 640, 3)
+    assert 0.5 < result["depth_valid_fraction"] <= 1.0
+
+
+def test_cli_bad_input_is_one_line_and_nonzero(tmp_path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = run_cli("render", "--out", str(blocker / "sub"))
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0
+
+
+def _ramp_png(path) -> str:
+    import numpy as np
+
+    cv2.imwrite(str(path), np.tile(np.linspace(0, 255, 320).astype(np.uint8), (240, 1)))
+    return str(path)
+
+
+def test_emulate_writes_npz_and_json(tmp_path) -> None:
+    import numpy as np
+
+    out = tmp_path / "ev.npz"
+    proc = run_cli(
+        "emulate", _ramp_png(tmp_path / "ramp.png"), "--duration", "1", "--lux", "100",
+        "--seed", "3", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("events", "duration_s", "width", "height", "rate_hz_per_pixel", "on_fraction"):
+        assert key in result
+    assert (result["width"], result["height"]) == (640, 480)
+    with np.load(out) as z:
+        assert len(z["t"]) == result["events"] > 0
+        assert np.all(np.diff(z["t"]) >= 0)
+        assert z["x"].max() < 640 and z["y"].max() < 480
+    # Darker columns (left of the ramp) fire more.
+    with np.load(out) as z:
+        assert (z["x"] < 160).sum() > 2 * (z["x"] >= 480).sum()
+
+
+def test_emulate_bad_input_writes_nothing(tmp_path) -> None:
+    png = _ramp_png(tmp_path / "ramp.png")
+    out = tmp_path / "ev.npz"
+    cases = [
+        ["--duration", "0", "--lux", "10"],
+        ["--duration", "1", "--lux", "-3"],
+        ["--duration", "1", "--lux", "10", "--preset", "nope"],
+    ]
+    for extra in cases:
+        proc = run_cli("emulate", png, *extra, "--out", str(out))
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert proc.stderr.strip().startswith("evgrasp: error:")
+    proc = run_cli("emulate", str(tmp_path / "missing.png"), "--duration", "1", "--lux", "1",
+                   "--out", str(out))  # fmt: skip
+    assert proc.returncode == 2 and "missing.png" in proc.stderr
+    assert not out.exists() and not list(tmp_path.glob(".ev.npz*"))
