@@ -22,6 +22,16 @@ def _choose_gl_backend() -> None:
         os.environ["MUJOCO_GL"] = "egl"
         # PyOpenGL must use the same platform as MuJoCo's context.
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+        if "mujoco" in sys.modules:
+            # mujoco was imported first and picked GLFW, which needs a display: switch its
+            # renderer to EGL (it reads the context class when a Renderer is created).
+            try:
+                from mujoco import egl
+                from mujoco.rendering.classic import gl_context
+
+                gl_context.GLContext = egl.GLContext
+            except (ImportError, AttributeError):
+                pass
 
 
 _choose_gl_backend()

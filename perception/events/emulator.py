@@ -25,7 +25,7 @@ import numpy as np
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import (
     SensorInstance,
-    noise_rates,
+    log_diffusion,
     photoreceptor_bandwidth,
 )
 from evgrasp.perception.events.presets import SensorPreset, get_preset
@@ -85,14 +85,23 @@ class EventEmulator:
         self._level: np.ndarray | None = None
         self._lam: np.ndarray | None = None
         n = self.preset.width * self.preset.height
-        self._diff = np.zeros(n)
+        f32 = np.float32
+        self._diff = np.zeros(n, dtype=f32)
         self._t_last = np.full(n, -np.inf)
-        self._budget_on = self.rng.standard_exponential(n)
-        self._budget_off = self.rng.standard_exponential(n)
+        self._budget_on = self.rng.standard_exponential(n, dtype=f32)
+        self._budget_off = self.rng.standard_exponential(n, dtype=f32)
         s = self.sensor
-        self._theta_on = s.theta_on.ravel()
-        self._theta_off = s.theta_off.ravel()
-        self._leak = s.leak.ravel()
+        self._theta_on = s.theta_on.ravel().astype(f32)
+        self._theta_off = s.theta_off.ravel().astype(f32)
+        self._leak = s.leak.ravel().astype(f32)
+        band = s.theta_on + s.theta_off
+        # Per-pixel factors of the noise hazards (pixel.noise_rates, precomputed).
+        self._c_on = (s.gain / (s.theta_on * band)).ravel().astype(f32)
+        self._c_off = (s.gain / (s.theta_off * band)).ravel().astype(f32)
+        self._hot_half = (0.5 * s.hot).ravel().astype(f32)
+        self._hot_idx = np.flatnonzero(self._hot_half)
+        self._leak_slope = self._leak * self._theta_on
+        self._theta_min = np.minimum(self._theta_on, self._theta_off)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -112,10 +121,28 @@ class EventEmulator:
                 f"{self.preset.name!r}, got {img.shape[1]}x{img.shape[0]}"
             )
         p = self.preset
-        lam = photoelectron_rate(img, self.scene_lux, p.optics, 0.0).astype(np.float32)
+        lam = photoelectron_rate(img, self.scene_lux, p.optics, p.pixel.dark_current)
         if self._maps is not None:
             lam = cv2.remap(lam, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return lam.astype(np.float64) + p.pixel.dark_current
+        return lam
+
+    def _rates(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32)."""
+        p = self.preset.pixel
+        if p.bandwidth_order == 1.0:
+            # D = (2 pi f_max)^2 lam / (lam + lam_n)^2, the same as log_diffusion, fewer passes.
+            d = lam + np.float32(p.noise_corner)
+            d *= d
+            np.divide(lam, d, out=d)
+            d *= np.float32((2 * np.pi * p.noise_bandwidth_max) ** 2)
+        else:
+            d = log_diffusion(lam, p)
+        r_on = d * self._c_on
+        r_off = d * self._c_off
+        if self._hot_idx.size:
+            r_on[self._hot_idx] += self._hot_half[self._hot_idx]
+            r_off[self._hot_idx] += self._hot_half[self._hot_idx]
+        return r_on, r_off
 
     def reset(self, image: np.ndarray, t: float = 0.0) -> None:
         """Start at time ``t`` [s] with the pixels adapted to ``image`` (no pending events)."""
@@ -152,7 +179,7 @@ class EventEmulator:
                 self._diff += target - self._level
                 self._level = target
         self._lam = lam
-        r_on, r_off = noise_rates(lam, _flat(self.sensor), self.preset.pixel)
+        r_on, r_off = self._rates(lam)
         total_rate = float(np.sum(r_on + r_off + self._leak))
         chunk = max(1e-3, max_chunk_events / max(total_rate, 1e-9))
         while self.t < t_end - 1e-12:
@@ -182,7 +209,7 @@ class EventEmulator:
             self._diff += target - self._level
             self._level = target
         self._lam = lam
-        r_on, r_off = noise_rates(lam, _flat(self.sensor), self.preset.pixel)
+        r_on, r_off = self._rates(lam)
         total_rate = float(np.sum(r_on + r_off + self._leak))
         chunk = max(1e-3, 4 * MAX_CHUNK_EVENTS / max(total_rate, 1e-9))
         while self.t < t_end - 1e-12:
@@ -219,107 +246,126 @@ class EventEmulator:
         """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat)."""
         p = self.preset.pixel
         t_a, span = self.t, t_end - self.t
-        alpha = 1.0 - np.exp(-2.0 * np.pi * photoreceptor_bandwidth(lam, p) * span)
-        dlevel = alpha * (np.log(lam) - self._level)
-        slope = dlevel / span + self._leak * self._theta_on  # d(diff)/dt, constant in the frame
-        # Noise: the hazards of the new photocurrent, by time rescaling of unit budgets.
-        r_on, r_off = noise_rates(lam, _flat(self.sensor), p)
-        start = np.maximum(t_a, self._t_last + p.refractory)
-        active = np.maximum(t_end - start, 0.0)
-        self._budget_on -= r_on * active
-        self._budget_off -= r_off * active
+        f32 = np.float32
+        alpha = -np.expm1(photoreceptor_bandwidth(lam, p) * f32(-2.0 * np.pi * span))
+        dlevel = np.log(lam)
+        dlevel -= self._level
+        dlevel *= alpha
+        slope = dlevel * f32(1.0 / span)
+        slope += self._leak_slope  # d(diff)/dt, constant within the frame
+        # Noise: hazards of the new photocurrent, by time rescaling of unit-exponential budgets.
+        # Hazards are off during the refractory period; only recently fired pixels need that.
+        r_on, r_off = self._rates(lam)
+        self._budget_on -= r_on * f32(span)
+        self._budget_off -= r_off * f32(span)
+        recent = np.flatnonzero(self._t_last > t_a - p.refractory)
+        start = np.full(len(recent), t_a)
+        if recent.size:
+            start = np.minimum(self._t_last[recent] + p.refractory, t_end)
+            blind = (start - t_a).astype(f32)
+            self._budget_on[recent] += r_on[recent] * blind
+            self._budget_off[recent] += r_off[recent] * blind
         fire_on = self._budget_on <= 0
-        fire_off = (self._budget_off <= 0) & ~fire_on
-        noisy = np.flatnonzero(fire_on | fire_off)
+        spent_off = self._budget_off <= 0
+        noisy = np.flatnonzero(fire_on | spent_off)
+        pol = fire_on[noisy]
+        starts = np.full(noisy.size, t_a)
+        if recent.size and noisy.size:
+            where = np.searchsorted(recent, noisy)
+            hit = (where < recent.size) & (recent[np.minimum(where, recent.size - 1)] == noisy)
+            starts[hit] = start[where[hit]]
         with np.errstate(divide="ignore", invalid="ignore"):
-            rate = np.where(fire_on[noisy], r_on[noisy], r_off[noisy])
-            budget = np.where(fire_on[noisy], self._budget_on[noisy], self._budget_off[noisy])
-            t_noise = np.clip(t_end + budget / rate, start[noisy], t_end)
-        self._budget_on[fire_on] = self.rng.standard_exponential(int(fire_on.sum()))
-        self._budget_off[fire_off | (self._budget_off <= 0)] = self.rng.standard_exponential(
-            int((fire_off | (self._budget_off <= 0)).sum())
-        )
+            rate = np.where(pol, r_on[noisy], r_off[noisy]).astype(np.float64)
+            budget = np.where(pol, self._budget_on[noisy], self._budget_off[noisy])
+            t_noise = np.clip(t_end + budget / rate, starts, t_end)
+        self._budget_on[fire_on] = self.rng.standard_exponential(int(fire_on.sum()), dtype=f32)
+        self._budget_off[spent_off] = self.rng.standard_exponential(int(spent_off.sum()), dtype=f32)
         # Threshold crossings of the linear diff; pixels with a noise event are split there.
-        diff_end = self._diff + slope * span
-        cand = (diff_end >= self._theta_on) | (diff_end <= -self._theta_off)
-        cand |= (self._diff >= self._theta_on) | (self._diff <= -self._theta_off)
+        diff_start = self._diff
+        diff_end = slope * f32(span)
+        diff_end += diff_start
+        # A pixel can cross only if diff ends beyond a threshold or starts there (pending).
+        cand = np.abs(diff_end) >= self._theta_min
+        cand |= np.abs(diff_start) >= self._theta_min
         cand[noisy] = False
-        parts = [self._crossings(np.flatnonzero(cand), self._diff, slope, t_a, t_end)]
-        quiet = ~cand
-        quiet[noisy] = False
-        self._diff[quiet] = diff_end[quiet]
+        pix = np.flatnonzero(cand)
+        t1, i1, p1, d1 = self._crossings(pix, diff_start[pix], slope[pix], t_a, t_end)
+        diff_end[pix] = d1
+        parts = [(t1, i1, p1)]
         if noisy.size:
-            parts.append(self._noise_split(noisy, t_noise, fire_on[noisy], slope, t_a, t_end))
-        self._level = self._level + dlevel
+            t2, i2, p2, d2 = self._noise_split(
+                noisy, diff_start[noisy], slope[noisy], t_noise, pol, t_a, t_end
+            )
+            diff_end[noisy] = d2
+            parts.append((t2, i2, p2))
+        self._diff = diff_end
+        self._level += dlevel
         self.t = t_end
         t = np.concatenate([q[0] for q in parts])
         idx = np.concatenate([q[1] for q in parts])
         on = np.concatenate([q[2] for q in parts])
         return self._to_events(t, idx, on)
 
-    def _noise_split(self, pix, t_noise, pol, slope, t_a, t_end):
+    def _noise_split(self, pix, d0, s, t_noise, pol, t_a, t_end):
         """Crossings before a noise event, the noise event (resetting diff), crossings after."""
-        diff0 = self._diff.copy()
-        before = self._crossings(pix, diff0, slope, t_a, t_noise)
+        tb, ib, pb, d_mid = self._crossings(pix, d0, s, t_a, t_noise)
         # The noise event fires unless a crossing event's refractory period still holds it.
         ok = t_noise >= self._t_last[pix] + self.preset.pixel.refractory
-        self._diff[pix] = diff0[pix]
-        fired = pix[ok]
-        self._t_last[fired] = t_noise[ok]
-        self._diff[fired] = 0.0
-        after = self._crossings(pix, self._diff, slope, t_noise, t_end)
+        self._t_last[pix[ok]] = t_noise[ok]
+        d_mid = np.where(ok, np.float32(0.0), d_mid).astype(np.float32)
+        ta, ia, pa, d_end = self._crossings(pix, d_mid, s, t_noise, t_end)
         return (
-            np.concatenate([before[0], t_noise[ok], after[0]]),
-            np.concatenate([before[1], fired, after[1]]),
-            np.concatenate([before[2], pol[ok], after[2]]),
+            np.concatenate([tb, t_noise[ok], ta]),
+            np.concatenate([ib, pix[ok], ia]),
+            np.concatenate([pb, pol[ok], pa]),
+            d_end,
         )
 
-    def _crossings(self, pix, diff, slope, t_s, t_e):
-        """Threshold crossings of ``diff + slope * (t - t_s)`` for pixels ``pix`` in [t_s, t_e].
+    def _crossings(self, pix, d0, s, t_s, t_e):
+        """Threshold crossings of ``d0 + s * (t - t_s)`` for pixels ``pix`` in [t_s, t_e].
 
-        Updates diff and last-event times of those pixels. ``t_s``/``t_e`` are scalars or
-        per-pixel arrays aligned with ``pix``.
+        ``d0`` and ``s`` are aligned with ``pix``; ``t_s``/``t_e`` are scalars or aligned
+        arrays. Updates the pixels' last-event times and returns
+        ``(times, pixel indices, polarities, diff at t_e)``.
         """
-        empty = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool))
         if pix.size == 0:
-            return empty
+            return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), d0
         R = self.preset.pixel.refractory
         t_s = np.broadcast_to(np.asarray(t_s, dtype=np.float64), pix.shape)
         t_e = np.broadcast_to(np.asarray(t_e, dtype=np.float64), pix.shape)
-        d0, s = diff[pix], slope[pix]
+        d0 = d0.astype(np.float64)
+        s = s.astype(np.float64)
         d1 = d0 + s * (t_e - t_s)
-        th_on, th_off = self._theta_on[pix], self._theta_off[pix]
+        th_on = self._theta_on[pix].astype(np.float64)
+        th_off = self._theta_off[pix].astype(np.float64)
         up = d1 >= 0
         th = np.where(up, th_on, th_off)
-        # Count of threshold levels passed (levels k * theta, k >= 1, in the direction of motion).
+        # Threshold levels passed: k * theta (k >= 1) in the direction of motion.
         reach = np.where(up, np.maximum(d0, d1), -np.minimum(d0, d1))
-        k = np.floor(reach / th).astype(np.int64)
-        k = np.maximum(k, 0)
+        k = np.maximum(np.floor(reach / th), 0).astype(np.int64)
         seg = np.repeat(np.arange(pix.size), k)
         if seg.size == 0:
-            diff[pix] = d1
-            return empty
+            return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool), d1
         j = np.arange(seg.size) - np.repeat(np.cumsum(k) - k, k) + 1  # 1..k within segment
-        sign = np.where(up[seg], 1.0, -1.0)
-        level = sign * j * th[seg]
+        level = np.where(up[seg], 1.0, -1.0) * j * th[seg]
         d0s, ss = d0[seg], s[seg]
         pending = np.where(up[seg], d0s >= level, d0s <= level)
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(pending | (ss == 0), 0.0, (level - d0s) / ss)
         t_cross = t_s[seg] + np.clip(frac, 0.0, None)
-        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = last event; as a segmented cummax.
+        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = last event; a segmented cummax.
         big = 1e7
         base = np.maximum(self._t_last[pix], -big / 4)[seg]
         a = np.maximum(t_cross - j * R, base) + seg * big
         t_ev = np.maximum.accumulate(a) - seg * big + j * R
         keep = t_ev <= t_e[seg]
         n_kept = np.bincount(seg[keep], minlength=pix.size)
-        diff[pix] = d1 - np.where(up, 1.0, -1.0) * n_kept * th
+        d_end = d1 - np.where(up, 1.0, -1.0) * n_kept * th
         last = np.full(pix.size, -np.inf)
         np.maximum.at(last, seg[keep], t_ev[keep])
         has = n_kept > 0
         self._t_last[pix[has]] = last[has]
-        return t_ev[keep], pix[seg[keep]], up[seg[keep]]
+        return t_ev[keep], pix[seg[keep]], up[seg[keep]], d_end
 
     # ------------------------------------------------------------------------------ output
     def _to_events(self, t: np.ndarray, index: np.ndarray, on: np.ndarray) -> np.ndarray:
@@ -330,16 +376,6 @@ class EventEmulator:
         ev["y"] = index // w
         ev["p"] = on
         return ev[np.argsort(ev["t"], kind="stable")]
-
-
-def _flat(sensor: SensorInstance) -> SensorInstance:
-    return SensorInstance(
-        sensor.theta_on.ravel(),
-        sensor.theta_off.ravel(),
-        sensor.gain.ravel(),
-        sensor.leak.ravel(),
-        sensor.hot.ravel(),
-    )
 
 
 def _check_duration(duration: float) -> float:

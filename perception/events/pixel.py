@@ -124,20 +124,28 @@ class PixelParams:
 def noise_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
     """Front-end noise bandwidth ``f_n`` in [Hz] for photocurrent ``lam`` in [e-/s]."""
     k = p.bandwidth_order
-    lam = np.asarray(lam, dtype=np.float64)
+    lam = _as_float(lam)
+    if k == 1.0:
+        return p.noise_bandwidth_max * lam / (lam + lam.dtype.type(p.noise_corner))
     return p.noise_bandwidth_max * lam / (lam**k + p.noise_corner**k) ** (1.0 / k)
 
 
 def log_diffusion(lam: np.ndarray, p: PixelParams) -> np.ndarray:
     """Variance rate ``D = (2 pi f_n)^2 / lam`` of the log level, in [1/s]."""
-    lam = np.maximum(np.asarray(lam, dtype=np.float64), 1e-9)
+    lam = np.maximum(_as_float(lam), 1e-9)
     return (2.0 * np.pi * noise_bandwidth(lam, p)) ** 2 / lam
 
 
 def photoreceptor_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
     """Photoreceptor (signal) bandwidth ``f_pr`` in [Hz]."""
-    lam = np.asarray(lam, dtype=np.float64)
-    return p.photoreceptor_bandwidth_max * lam / (lam + p.photoreceptor_corner)
+    lam = _as_float(lam)
+    return p.photoreceptor_bandwidth_max * lam / (lam + lam.dtype.type(p.photoreceptor_corner))
+
+
+def _as_float(x) -> np.ndarray:
+    """float32/float64 arrays pass through (the emulator computes in float32), else float64."""
+    a = np.asarray(x)
+    return a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
 
 
 @dataclass

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
@@ -101,7 +102,7 @@ def check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
         img = img.astype(np.float32) * np.float32(1 / 255)
     elif img.dtype.kind == "f":
         img = img.astype(np.float32, copy=False)
-        if not np.all(np.isfinite(img)):
+        if not np.isfinite(img.max()):  # max is NaN if any value is NaN
             raise EventError(f"{name} contains NaN or infinite values")
         if img.min() < 0:
             raise EventError(f"{name} has negative radiance (min {img.min():.3g})")
@@ -115,7 +116,7 @@ def check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
 def photoelectron_rate(
     image: np.ndarray, scene_lux: float, optics: Optics, dark_current: float
 ) -> np.ndarray:
-    """Photo-electrons per second per pixel, dark current included. Shape (H, W), float64.
+    """Photo-electrons per second per pixel, dark current included. Shape (H, W), float32.
 
     Args:
         image: Linear radiance relative to a white Lambertian surface, (H, W, 3) or (H, W).
@@ -126,10 +127,11 @@ def photoelectron_rate(
     if not np.isfinite(scene_lux) or scene_lux <= 0:
         raise EventError(f"lux must be a positive number, got {scene_lux}")
     img = check_image(image)
+    k = np.float32(optics.electrons_per_lux * optics.sensor_lux(scene_lux))
     if img.ndim == 3:
-        w = np.asarray(optics.rgb_weights, dtype=np.float32)
-        gray = img @ w
+        w = (np.asarray(optics.rgb_weights, dtype=np.float32) * k).reshape(1, 3)
+        out = cv2.transform(np.ascontiguousarray(img), w)  # weighted channel sum, SIMD
     else:
-        gray = img
-    k = optics.electrons_per_lux * optics.sensor_lux(scene_lux)
-    return gray.astype(np.float64) * k + dark_current
+        out = img * k
+    out += np.float32(dark_current)
+    return out

@@ -60,6 +60,9 @@ def sample_static(
     """
     n = r_on.shape[0]
     R = refractory
+    # Times accumulate over many intervals: float64 throughout.
+    r_on, r_off = r_on.astype(np.float64), r_off.astype(np.float64)
+    leak, theta_on = leak.astype(np.float64), theta_on.astype(np.float64)
     r = r_on + r_off
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_r = np.where(r > 0, 1.0 / r, np.inf)
