@@ -135,7 +135,55 @@ def bench_emulator(args: argparse.Namespace) -> dict:
     return out
 
 
-TARGETS = {"emulator": bench_emulator}
+def bench_io(args: argparse.Namespace) -> dict:
+    """EVT2 decode throughput on the real sample (or a synthetic file), vs expelliarmus."""
+    import tempfile
+    from pathlib import Path
+
+    from evgrasp.perception.events.io import read_events, write_events
+    from evgrasp.perception.events.types import make_events
+
+    sample = Path(args.sample)
+    files = {}
+    tmp = tempfile.TemporaryDirectory()
+    if sample.exists():
+        files["sample"] = sample
+    rng = np.random.default_rng(0)
+    n = 20_000_000
+    big = make_events(np.sort(rng.integers(0, 60_000_000, n)), rng.integers(0, 640, n),
+                      rng.integers(0, 480, n), rng.integers(0, 2, n))  # fmt: skip
+    files["synthetic_20M"] = write_events(Path(tmp.name) / "big.raw", big, 640, 480)
+    del big
+    out: dict = {}
+    try:
+        from expelliarmus import Wizard
+    except ImportError:
+        Wizard = None
+    for name, path in files.items():
+        read_events(path)  # warm the page cache
+        best = min(_timed(lambda p=path: read_events(p)) for _ in range(args.repeat))
+        count = len(read_events(path)[0])
+        out[f"{name}_events"] = count
+        out[f"{name}_mev_per_s"] = count / best / 1e6
+        log(f"bench: {name}: {count / best / 1e6:.1f} Mev/s")
+        if Wizard is not None:
+            wiz = Wizard(encoding="evt2", fpath=str(path))
+            ref = min(_timed(wiz.read) for _ in range(args.repeat))
+            out[f"{name}_expelliarmus_mev_per_s"] = count / ref / 1e6
+            out[f"{name}_ratio_vs_expelliarmus"] = ref / best
+            log(f"bench: {name}: expelliarmus {count / ref / 1e6:.1f} Mev/s")
+    out["expelliarmus_installed"] = Wizard is not None
+    tmp.cleanup()
+    return out
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+TARGETS = {"emulator": bench_emulator, "io": bench_io}
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:
@@ -154,5 +202,6 @@ def register(sub) -> None:
     p.add_argument(
         "--run60-sensor-lux", type=float, default=0.2, help="uniform field of the 60 s run"
     )
+    p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench)

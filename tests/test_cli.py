@@ -8,6 +8,10 @@ import sys
 import tempfile
 
 import cv2
+import pytest
+from conftest import SHARED_DATA
+
+SAMPLE = SHARED_DATA / "evt2_sample.raw"
 
 
 def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -87,3 +91,60 @@ def test_emulate_bad_input_writes_nothing(tmp_path) -> None:
                    "--out", str(out))  # fmt: skip
     assert proc.returncode == 2 and "missing.png" in proc.stderr
     assert not out.exists() and not list(tmp_path.glob(".ev.npz*"))
+
+
+def _write_sample_file(tmp_path):
+    import numpy as np
+
+    from evgrasp.perception.events.io import write_events
+    from evgrasp.perception.events.types import make_events
+
+    rng = np.random.default_rng(0)
+    n = 5000
+    ev = make_events(np.sort(rng.integers(0, 2_000_000, n)), rng.integers(0, 640, n),
+                     rng.integers(0, 480, n), rng.random(n) < 0.7)  # fmt: skip
+    return write_events(tmp_path / "s.raw", ev, 640, 480), ev
+
+
+def test_events_info_convert_accumulate(tmp_path) -> None:
+    path, ev = _write_sample_file(tmp_path)
+    proc = run_cli("events", "info", str(path), "--json")
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert info["count"] == len(ev) and info["format"] == "evt2"
+    assert info["t_first_us"] == int(ev["t"][0]) and info["t_last_us"] == int(ev["t"][-1])
+    assert abs(info["on_fraction"] - ev["p"].mean()) < 1e-9
+    for fmt, ext in (("evt3", ".raw"), ("dat", ".dat"), ("hdf5", ".h5")):
+        out = tmp_path / f"c_{fmt}{ext}"
+        proc = run_cli("events", "convert", str(path), str(out), "--out-format", fmt, "--json")
+        assert proc.returncode == 0, proc.stderr
+        again = json.loads(run_cli("events", "info", str(out), "--json").stdout.splitlines()[-1])
+        assert again["count"] == len(ev) and again["format"] == fmt
+    png = tmp_path / "frame.png"
+    proc = run_cli("events", "accumulate", str(path), "--t0", "0", "--t1", "1000000",
+                   "--out", str(png), "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    assert img.shape == (480, 640)
+    expected = len(set(zip(ev["x"][ev["t"] < 1_000_000], ev["y"][ev["t"] < 1_000_000],
+                           strict=True)))  # fmt: skip
+    assert (img > 0).sum() == expected
+
+
+def test_events_bad_files_exit_nonzero(tmp_path) -> None:
+    bad = tmp_path / "bad.raw"
+    bad.write_bytes(b"% evt 2.0\n% geometry 640x480\n% end\n" + b"\xff\xff\xff\x3f" * 4)
+    for args in (["events", "info", str(bad)], ["events", "info", str(tmp_path / "none.raw")],
+                 ["events", "convert", str(bad), str(tmp_path / "out.dat")]):  # fmt: skip
+        proc = run_cli(*args)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
+        assert proc.stderr.startswith("evgrasp: error:")
+    assert not (tmp_path / "out.dat").exists()
+
+
+@pytest.mark.skipif(not SAMPLE.exists(), reason="shared/data/evt2_sample.raw not present")
+def test_events_info_on_the_real_sample() -> None:
+    proc = run_cli("events", "info", str(SAMPLE), "--json")
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (info["count"], info["t_first_us"], info["t_last_us"]) == (539481, 1317888, 1367888)
+    assert (info["width"], info["height"]) == (640, 480)

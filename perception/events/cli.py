@@ -96,6 +96,11 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
 
 
 def register(sub) -> None:
+    register_emulate(sub)
+    register_events(sub)
+
+
+def register_emulate(sub) -> None:
     p = sub.add_parser("emulate", help="emulate a static printed surface (PNG) for some seconds")
     p.add_argument("image", help="PNG; gray value = reflectance (colour PNGs per channel)")
     p.add_argument("--duration", type=float, required=True, help="seconds")
@@ -106,3 +111,152 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_emulate)
+
+
+def cmd_events_info(args: argparse.Namespace) -> dict:
+    from evgrasp.perception.events.io import iter_events
+
+    info_list: list = []
+    n = on = 0
+    t_first = t_last = None
+    kw = _geometry_args(args)
+    for ev in iter_events(args.file, format=args.format, info_out=info_list, **kw):
+        if t_first is None:
+            t_first = int(ev["t"][0])
+        t_last = int(ev["t"][-1])
+        n += len(ev)
+        on += int(np.count_nonzero(ev["p"]))
+    info = info_list[0]
+    span_s = (t_last - t_first) / 1e6 if n > 1 else 0.0
+    result = {
+        "file": str(args.file),
+        "format": info.format,
+        "width": info.width,
+        "height": info.height,
+        "count": n,
+        "t_first_us": t_first,
+        "t_last_us": t_last,
+        "on_fraction": on / n if n else 0.0,
+        "rate_ev_per_s": n / span_s if span_s > 0 else 0.0,
+        "rate_hz_per_pixel": n / span_s / (info.width * info.height) if span_s > 0 else 0.0,
+        "skipped_bytes": info.skipped_bytes,
+        "reordered": info.reordered,
+        "header": info.header,
+    }
+    if not args.json:
+        for key in ("format", "width", "height", "count", "t_first_us", "t_last_us"):
+            print(f"{key}: {result[key]}")
+        print(f"on_fraction: {result['on_fraction']:.4f}")
+        print(f"rate: {result['rate_ev_per_s']:.0f} ev/s ({result['rate_hz_per_pixel']:.3f} Hz/px)")
+    return result
+
+
+def cmd_events_convert(args: argparse.Namespace) -> dict:
+    from evgrasp.perception.events.io import iter_events, write_events
+
+    info_list: list = []
+    counted = {"n": 0}
+
+    def chunks():
+        for ev in iter_events(args.input, format=args.in_format, info_out=info_list,
+                              **_geometry_args(args)):  # fmt: skip
+            counted["n"] += len(ev)
+            yield ev
+
+    gen = chunks()
+    first = next(gen, None)
+    info = info_list[0]
+
+    def all_chunks():
+        if first is not None:
+            yield first
+        yield from gen
+
+    out = write_events(args.output, all_chunks(), info.width, info.height, format=args.out_format)
+    result = {"input": args.input, "output": str(out), "events": counted["n"],
+              "from": info.format, "width": info.width, "height": info.height}  # fmt: skip
+    if not args.json:
+        print(f"{counted['n']} events {info.format} -> {out}")
+    return result
+
+
+def cmd_events_accumulate(args: argparse.Namespace) -> dict:
+    import cv2
+
+    from evgrasp.io_utils import write_png
+    from evgrasp.perception.events.accumulate import binary_frame
+    from evgrasp.perception.events.io import iter_events
+
+    if args.t1 is not None and args.t0 is not None and args.t1 <= args.t0:
+        raise EventError(f"--t1 ({args.t1}) must be after --t0 ({args.t0})")
+    info_list: list = []
+    counts = None
+    n = 0
+    for ev in iter_events(args.file, format=args.format, info_out=info_list,
+                          **_geometry_args(args)):  # fmt: skip
+        info = info_list[0]
+        if counts is None:
+            counts = np.zeros((2, info.height, info.width), np.int64)
+        t = ev["t"]
+        lo = 0 if args.t0 is None else np.searchsorted(t, args.t0)
+        hi = len(t) if args.t1 is None else np.searchsorted(t, args.t1)
+        sel = ev[lo:hi]
+        idx = sel["y"].astype(np.int64) * info.width + sel["x"]
+        on = sel["p"] == 1
+        counts[0].ravel()[:] += np.bincount(idx[on], minlength=info.width * info.height)
+        counts[1].ravel()[:] += np.bincount(idx[~on], minlength=info.width * info.height)
+        n += len(sel)
+    info = info_list[0]
+    if counts is None:
+        counts = np.zeros((2, info.height, info.width), np.int64)
+    if args.mode == "binary":
+        img = binary_frame(counts)
+    else:
+        total = counts.sum(0).astype(np.float64)
+        hi = np.percentile(total[total > 0], 99) if np.any(total > 0) else 1.0
+        img = (255 * np.clip(total / max(hi, 1e-9), 0, 1)).astype(np.uint8)
+        img = cv2.applyColorMap(img, cv2.COLORMAP_INFERNO)[..., ::-1]
+    write_png(args.out, img)
+    result = {"file": args.file, "out": args.out, "events": n, "t0_us": args.t0, "t1_us": args.t1,
+              "width": info.width, "height": info.height}  # fmt: skip
+    if not args.json:
+        print(f"{n} events -> {args.out}")
+    return result
+
+
+def _geometry_args(args: argparse.Namespace) -> dict:
+    return {"width": args.width, "height": args.height}
+
+
+def register_events(sub) -> None:
+    p = sub.add_parser("events", help="inspect, convert and accumulate event files")
+    ev = p.add_subparsers(dest="events_command", required=True)
+
+    def common(q) -> None:
+        q.add_argument("--width", type=int, help="sensor width if the header lacks it")
+        q.add_argument("--height", type=int, help="sensor height if the header lacks it")
+        q.add_argument("--json", action="store_true")
+
+    q = ev.add_parser("info", help="format, geometry, count, time span, ON fraction, rate")
+    q.add_argument("file")
+    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=cmd_events_info)
+
+    q = ev.add_parser("convert", help="convert between RAW EVT2/EVT3, DAT, HDF5 and NPZ")
+    q.add_argument("input")
+    q.add_argument("output")
+    q.add_argument("--in-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    q.add_argument("--out-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=cmd_events_convert)
+
+    q = ev.add_parser("accumulate", help="accumulate [t0, t1) into a PNG (frame generator)")
+    q.add_argument("file")
+    q.add_argument("--t0", type=int, help="start in [us] (inclusive)")
+    q.add_argument("--t1", type=int, help="end in [us] (exclusive)")
+    q.add_argument("--out", required=True, help="output PNG")
+    q.add_argument("--mode", choices=["binary", "counts"], default="binary")
+    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=cmd_events_accumulate)

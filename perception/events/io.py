@@ -1,0 +1,382 @@
+"""Event files: one entry point for Prophesee RAW (EVT 2.0 / 3.0), DAT, HDF5 and NPZ.
+
+* :func:`read_events` -> ``(events, info)``; :func:`iter_events` streams sorted chunks.
+* :func:`write_events` writes any format, atomically (temp file, then rename).
+
+Events always come back as :data:`~evgrasp.perception.events.types.EVENT_DTYPE`, sorted by t.
+Decoding is vectorised numpy in blocks; readers are strict: unknown event types, coordinates
+outside the geometry or impossible headers raise :class:`EventError`; a partial word at the end
+of a file is skipped with an :class:`EventFileWarning` that says how many bytes.
+
+evgrasp does not depend on expelliarmus (GPL-2.0, incompatible with evgrasp's Apache-2.0, and
+with the EVT 3.0 time-overflow bug described in :mod:`.evt3`) or faery; the decoders here are
+our own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import warnings
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from evgrasp.io_utils import atomic_path
+from evgrasp.perception.events import dat, evt2, evt3
+from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.npz import read_npz, write_npz_stream
+from evgrasp.perception.events.raw_header import (
+    MAX_SENSOR_SIDE,
+    Header,
+    evt_version,
+    header_geometry,
+    parse_header,
+)
+from evgrasp.perception.events.types import EVENT_DTYPE
+
+FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz")
+HOLDBACK_US = 4096
+"""Events this close to a chunk's end wait for the next chunk, to undo small inversions."""
+
+
+class EventFileWarning(UserWarning):
+    """A damaged but readable event file (for example a truncated last word)."""
+
+
+@dataclass
+class EventFileInfo:
+    """What a reader found: format, geometry, header fields, skipped bytes."""
+
+    path: str
+    format: str
+    width: int
+    height: int
+    header: dict[str, str] = field(default_factory=dict)
+    skipped_bytes: int = 0
+    reordered: int = 0
+
+
+def _format_from_path(path: Path) -> str | None:
+    ext = path.suffix.lower()
+    return {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".npz": "npz"}.get(ext)
+
+
+def _open_raw_header(path: Path) -> tuple[Header, int]:
+    size = path.stat().st_size
+    if size == 0:
+        raise EventError(f"{path}: empty file")
+    with open(path, "rb") as f:
+        head = f.read(1 << 16)
+    return parse_header(head), size
+
+
+def detect_format(path: str | os.PathLike) -> str:
+    """Format of an event file from its extension and, for RAW, its header."""
+    p = Path(path)
+    fmt = _format_from_path(p)
+    if fmt:
+        return fmt
+    header, _ = _open_raw_header(p)
+    version = evt_version(header)
+    if version is not None and version.startswith("2"):
+        return "evt2"
+    if version is not None and version.startswith("3"):
+        return "evt3"
+    if p.suffix.lower() == ".raw":
+        raise EventError(f"{path}: RAW header does not say which EVT version (no '% evt' line)")
+    raise EventError(f"{path}: unknown event file type (expected .raw, .dat, .h5/.hdf5, .npz)")
+
+
+def _geometry(path: Path, header: Header, width: int | None, height: int | None) -> tuple[int, int]:
+    claimed = header_geometry(header)
+    if width is not None or height is not None:
+        if width is None or height is None:
+            raise EventError("give both width and height, or neither")
+        if not (0 < width <= MAX_SENSOR_SIDE and 0 < height <= MAX_SENSOR_SIDE):
+            raise EventError(f"impossible geometry {width}x{height}")
+        return int(width), int(height)
+    if claimed is None:
+        raise EventError(
+            f"{path}: geometry unknown (no format/geometry line, sensor generation not "
+            "recognised); pass width and height"
+        )
+    return claimed
+
+
+def iter_events(
+    path: str | os.PathLike,
+    chunk: int = 1_000_000,
+    *,
+    format: str | None = None,
+    width: int | None = None,
+    height: int | None = None,
+    info_out: list | None = None,
+) -> Iterator[np.ndarray]:
+    """Sorted chunks of about ``chunk`` events from an event file.
+
+    Args:
+        path: The file.
+        chunk: Words (RAW) or records per block; chunks hold roughly that many events.
+        format: One of :data:`FORMATS`; detected when None.
+        width: Sensor width, overriding or completing the header.
+        height: Sensor height.
+        info_out: If a list is given, the file's :class:`EventFileInfo` is appended to it
+            before the first chunk.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise EventError(f"{path}: no such file")
+    if p.is_dir():
+        raise EventError(f"{path}: is a folder, not an event file")
+    if chunk <= 0:
+        raise EventError(f"chunk must be positive, got {chunk}")
+    fmt = format or detect_format(p)
+    if fmt not in FORMATS:
+        raise EventError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
+    if fmt in ("hdf5", "npz"):
+        events, info = (_read_hdf5 if fmt == "hdf5" else _read_npz_info)(p, width, height)
+        if info_out is not None:
+            info_out.append(info)
+        _check_bounds(events, info, 0)
+        for i in range(0, len(events), chunk):
+            yield events[i : i + chunk]
+        return
+    header, size = _open_raw_header(p)
+    w, h = _geometry(p, header, width, height)
+    unit = {"evt2": 4, "evt3": 2, "dat": 8}[fmt]
+    offset = header.size
+    if fmt == "dat":
+        if size < offset + 2:
+            raise EventError(f"{path}: DAT file ends inside its header")
+        with open(p, "rb") as f:
+            f.seek(offset)
+            ev_type, ev_size = f.read(2)
+        if ev_type not in dat.ACCEPTED_TYPES or ev_size != 8:
+            raise EventError(
+                f"{path}: DAT event type {ev_type} / size {ev_size} is not CD events of 8 bytes"
+            )
+        offset += 2
+    payload = size - offset
+    tail = payload % unit
+    info = EventFileInfo(str(p), fmt, w, h, dict(header.fields), skipped_bytes=tail)
+    if info_out is not None:
+        info_out.append(info)
+    if tail:
+        warnings.warn(
+            f"{path}: skipped {tail} trailing bytes (a truncated last word)",
+            EventFileWarning,
+            stacklevel=2,
+        )
+    n_units = payload // unit
+    decoder = {"evt2": evt2.Evt2Decoder, "evt3": evt3.Evt3Decoder, "dat": dat.DatDecoder}[fmt]()
+    dtype = {"evt2": "<u4", "evt3": "<u2", "dat": dat.RECORD}[fmt]
+    done = 0
+    prev: np.ndarray | None = None
+    pool = ThreadPoolExecutor(2) if fmt == "evt2" and n_units > 400_000 else None
+    with open(p, "rb") as f, pool or contextlib.nullcontext():
+        f.seek(offset)
+        while done < n_units:
+            count = min(chunk, n_units - done)
+            block = np.fromfile(f, dtype=dtype, count=count)
+            if block.size != count:
+                raise EventError(f"{path}: file shrank while reading")
+            ev = evt2.decode_parallel(decoder, block, pool) if pool else decoder.decode(block)
+            _check_bounds(ev, info, done, decoder)
+            done += count
+            if not getattr(decoder, "sorted", False):
+                t = ev["t"]
+                inverted = int(np.count_nonzero(t[1:] < t[:-1])) if t.size > 1 else 0
+                if inverted:
+                    info.reordered += inverted
+                    ev = ev[np.argsort(t, kind="stable")]
+            if prev is None or not prev.size:
+                prev = ev
+            elif not ev.size or ev["t"][0] >= prev["t"][-1]:
+                yield prev
+                prev = ev
+            else:
+                # Small inversion across the block boundary: merge, keep the tail back.
+                info.reordered += int(np.count_nonzero(ev["t"] < prev["t"][-1]))
+                merged = np.concatenate([prev, ev])
+                merged = merged[np.argsort(merged["t"], kind="stable")]
+                cut = int(np.searchsorted(merged["t"], merged["t"][-1] - HOLDBACK_US))
+                if cut:
+                    yield merged[:cut]
+                prev = merged[cut:]
+    if prev is not None and prev.size:
+        yield prev
+
+
+def _check_bounds(ev: np.ndarray, info: EventFileInfo, first_unit: int, decoder=None) -> None:
+    if not ev.size:
+        return
+    max_x = getattr(decoder, "max_x", None)
+    if max_x is not None and max_x < info.width and decoder.max_y < info.height:
+        return
+    bad = (ev["x"] >= info.width) | (ev["y"] >= info.height)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise EventError(
+            f"{info.path}: event at x={ev['x'][i]}, y={ev['y'][i]} is outside the "
+            f"{info.width}x{info.height} geometry (block starting at unit {first_unit})"
+        )
+
+
+def read_events(
+    path: str | os.PathLike,
+    *,
+    format: str | None = None,
+    width: int | None = None,
+    height: int | None = None,
+) -> tuple[np.ndarray, EventFileInfo]:
+    """All events of a file, sorted by t, and what the reader found about it."""
+    info_list: list[EventFileInfo] = []
+    chunks = list(
+        iter_events(path, 4_000_000, format=format, width=width, height=height, info_out=info_list)
+    )
+    if not chunks:
+        events = np.zeros(0, dtype=EVENT_DTYPE)
+    else:  # chunks come sorted and in order (iter_events guarantees it)
+        events = chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
+    return events, info_list[0]
+
+
+def write_events(
+    path: str | os.PathLike,
+    events: np.ndarray | Iterable[np.ndarray],
+    width: int,
+    height: int,
+    *,
+    format: str | None = None,
+    header: dict[str, str] | None = None,
+) -> Path:
+    """Write events (an array, or an iterable of sorted chunks) to ``path``, atomically.
+
+    Format from ``format`` or the extension (``.raw`` = EVT 2.0 unless ``format="evt3"``).
+    """
+    p = Path(path)
+    fmt = format or _format_from_path(p) or ("evt2" if p.suffix.lower() == ".raw" else None)
+    if fmt not in FORMATS:
+        raise EventError(
+            f"cannot tell the output format of {path!r}; pass format= one of {FORMATS}"
+        )
+    if not (0 < width <= MAX_SENSOR_SIDE and 0 < height <= MAX_SENSOR_SIDE):
+        raise EventError(f"impossible geometry {width}x{height}")
+    chunks = [events] if isinstance(events, np.ndarray) else events
+
+    def checked() -> Iterator[np.ndarray]:
+        last = None
+        for ev in chunks:
+            if ev.dtype != EVENT_DTYPE:
+                raise EventError(f"events must have dtype {EVENT_DTYPE}, got {ev.dtype}")
+            if not ev.size:
+                continue
+            if np.any(ev["x"] >= width) or np.any(ev["y"] >= height):
+                raise EventError(f"events fall outside the {width}x{height} geometry")
+            if np.any(np.diff(ev["t"]) < 0) or (last is not None and ev["t"][0] < last):
+                raise EventError("events must be sorted by t")
+            if ev["t"][0] < 0:
+                raise EventError("event times must be >= 0")
+            last = int(ev["t"][-1])
+            yield ev
+
+    if fmt == "npz":
+        write_npz_stream(p, checked(), width, height)
+        return p
+    if fmt == "hdf5":
+        _write_hdf5(p, checked(), width, height)
+        return p
+    with atomic_path(p) as tmp, open(tmp, "wb") as f:
+        f.write(_raw_header(fmt, width, height, header).encode("ascii"))
+        if fmt == "dat":
+            f.write(bytes([dat.EVENT_TYPE_CD, 8]))
+        prev_high = 0
+        for ev in checked():
+            if fmt == "evt2":
+                if int(ev["t"][-1]) >= 1 << 34:
+                    raise EventError("EVT2 times are limited to 2^34 us (4.8 h)")
+                f.write(evt2.encode(ev).tobytes())
+            elif fmt == "evt3":
+                f.write(evt3.encode(ev, prev_high).tobytes())
+                prev_high = int(ev["t"][-1]) >> 12
+            else:
+                f.write(dat.encode(ev).tobytes())
+    return p
+
+
+def _raw_header(fmt: str, width: int, height: int, extra: dict[str, str] | None) -> str:
+    lines = []
+    if fmt == "dat":
+        lines += ["% Version 2", f"% Width {width}", f"% Height {height}"]
+    else:
+        version = "2.0" if fmt == "evt2" else "3.0"
+        lines += [
+            f"% evt {version}",
+            f"% format EVT{version[0]};height={height};width={width}",
+            f"% geometry {width}x{height}",
+        ]
+    lines.append("% generator evgrasp")
+    for k, v in (extra or {}).items():
+        if "\n" in f"{k}{v}" or not f"{k}{v}".isascii():
+            raise EventError(f"header field {k!r} must be one line of ASCII")
+        lines.append(f"% {k} {v}")
+    if fmt != "dat":
+        lines.append("% end")
+    return "\n".join(lines) + "\n"
+
+
+def _read_npz_info(path: Path, width, height) -> tuple[np.ndarray, EventFileInfo]:
+    ev, w, h = read_npz(path)
+    w, h = (width, height) if width is not None and height is not None else (w, h)
+    return ev, EventFileInfo(str(path), "npz", w, h)
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError:
+        raise EventError("HDF5 needs h5py: pip install 'evgrasp[hdf5]'") from None
+    return h5py
+
+
+def _read_hdf5(path: Path, width, height) -> tuple[np.ndarray, EventFileInfo]:
+    h5py = _h5py()
+    try:
+        with h5py.File(path, "r") as f:
+            missing = [c for c in ("t", "x", "y", "p") if c not in f]
+            if missing:
+                raise EventError(f"{path}: not an evgrasp HDF5 file (missing {', '.join(missing)})")
+            n = f["t"].shape[0]
+            ev = np.empty(n, dtype=EVENT_DTYPE)
+            for c in ("t", "x", "y", "p"):
+                if f[c].shape != (n,):
+                    raise EventError(f"{path}: dataset {c} has shape {f[c].shape}, t has ({n},)")
+                ev[c] = f[c][...]
+            w = int(width if width is not None else f.attrs.get("width", 0))
+            h = int(height if height is not None else f.attrs.get("height", 0))
+    except OSError as exc:
+        raise EventError(f"{path}: not a readable HDF5 file ({exc})") from None
+    if not (0 < w <= MAX_SENSOR_SIDE and 0 < h <= MAX_SENSOR_SIDE):
+        raise EventError(f"{path}: impossible or missing geometry {w}x{h}")
+    return ev, EventFileInfo(str(path), "hdf5", w, h)
+
+
+def _write_hdf5(path: Path, chunks: Iterator[np.ndarray], width: int, height: int) -> None:
+    h5py = _h5py()
+    with atomic_path(path, ".h5") as tmp, h5py.File(tmp, "w") as f:
+        ds = {
+            c: f.create_dataset(c, shape=(0,), maxshape=(None,), dtype=EVENT_DTYPE[c], chunks=True)
+            for c in ("t", "x", "y", "p")
+        }
+        f.attrs["width"], f.attrs["height"] = width, height
+        f.attrs["format"] = "evgrasp-events-1"
+        n = 0
+        for ev in chunks:
+            for c, d in ds.items():
+                d.resize((n + len(ev),))
+                d[n:] = ev[c]
+            n += len(ev)

@@ -1,0 +1,229 @@
+"""Event file I/O: the real Prophesee sample, round trips, EVT3 details, bad input."""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from evgrasp.perception.events import EVENT_DTYPE, EventError
+from evgrasp.perception.events import evt3 as evt3_mod
+from evgrasp.perception.events.io import (
+    EventFileWarning,
+    iter_events,
+    read_events,
+    write_events,
+)
+from evgrasp.perception.events.types import make_events
+
+SAMPLE = SHARED_DATA / "evt2_sample.raw"
+SAMPLE_SHA256 = "27ca511eb34f92d8a041152dd0bbe3ba9972e6fec820353937fe55a31eabbd60"
+
+
+def synthetic(n: int, rng: np.random.Generator, t_max: int = 50_000_000, w=640, h=480):
+    t = np.sort(rng.integers(0, t_max, n))
+    return make_events(t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n))
+
+
+@pytest.mark.skipif(not SAMPLE.exists(), reason="shared/data/evt2_sample.raw not present")
+def test_real_gen3_sample_decodes_exactly() -> None:
+    assert hashlib.sha256(SAMPLE.read_bytes()).hexdigest() == SAMPLE_SHA256
+    events, info = read_events(SAMPLE)
+    assert info.format == "evt2" and (info.width, info.height) == (640, 480)
+    assert len(events) == 539_481
+    assert events["t"][0] == 1_317_888 and events["t"][-1] == 1_367_888
+    assert events["p"].mean() == pytest.approx(0.6819, abs=5e-5)
+    assert info.header["plugin_name"] == "hal_plugin_gen3_fx3"
+    # Chunked reading gives the same events.
+    chunks = list(iter_events(SAMPLE, chunk=50_000))
+    assert len(chunks) > 5
+    assert np.array_equal(np.concatenate(chunks), events)
+
+
+@pytest.mark.parametrize(("fmt", "ext"), [("evt2", ".raw"), ("evt3", ".raw"), ("dat", ".dat"),
+                                          ("hdf5", ".h5"), ("npz", ".npz")])  # fmt: skip
+def test_round_trip_is_bit_exact(tmp_path, rng, fmt: str, ext: str) -> None:
+    ev = synthetic(20_000, rng)
+    # Times past the EVT3 (2^24 us) wrap; a long gap; same-timestamp runs.
+    ev["t"][-5000:] += 40_000_000
+    ev["t"][100:200] = ev["t"][100]
+    path = write_events(tmp_path / f"e{ext}", ev, 640, 480, format=fmt)
+    back, info = read_events(path, format=fmt)
+    assert (info.width, info.height, info.format) == (640, 480, fmt)
+    assert back.dtype == EVENT_DTYPE
+    assert np.array_equal(back, ev)
+    assert np.array_equal(np.concatenate(list(iter_events(path, chunk=1234, format=fmt))), ev)
+
+
+def test_dat_time_wrap_and_evt2_time_high(tmp_path, rng) -> None:
+    # A continuous recording across the 71.6 min DAT wrap (2^32 us).
+    ev = synthetic(1000, rng, t_max=20_000)
+    ev["t"] += (1 << 32) - 10_000
+    for fmt, ext in (("dat", ".dat"), ("evt2", ".raw"), ("evt3", ".raw")):
+        back, _ = read_events(write_events(tmp_path / f"w{ext}", ev, 640, 480, format=fmt))
+        assert np.array_equal(back, ev), fmt
+
+
+def _evt3_words(*words: int) -> bytes:
+    header = b"% evt 3.0\n% format EVT3;height=480;width=640\n% end\n"
+    return header + np.array(words, dtype="<u2").tobytes()
+
+
+def test_evt3_vectors_and_local_time_low_decrease(tmp_path) -> None:
+    TH, TL, Y, X, BASE, V12, V8 = 0x8000, 0x6000, 0x0000, 0x2000, 0x3000, 0x4000, 0x5000
+    words = [
+        TH | 0x001, TL | 0x100, Y | 17,
+        X | (1 << 11) | 5,                       # ON at x=5
+        BASE | (0 << 11) | 100,                  # OFF vector from x=100
+        V12 | 0b000000000101,                    # x=100, 102
+        V8 | 0b10000001,                         # x=112, 119
+        TL | 0x0F4,                              # TIME_LOW falls by 12 us: NOT an overflow
+        X | 7,
+        TH | 0x002, TL | 0x000, X | (1 << 11) | 9,
+    ]  # fmt: skip
+    path = tmp_path / "v.raw"
+    path.write_bytes(_evt3_words(*words))
+    ev, info = read_events(path)
+    t1, t_dec, t2 = (1 << 12) | 0x100, (1 << 12) | 0x0F4, (2 << 12) | 0x000
+    expected = sorted(
+        [(t1, 5, 17, 1), (t1, 100, 17, 0), (t1, 102, 17, 0), (t1, 112, 17, 0), (t1, 119, 17, 0),
+         (t_dec, 7, 17, 0), (t2, 9, 17, 1)],
+        key=lambda e: e[0],
+    )  # fmt: skip
+    assert [tuple(int(v) for v in e) for e in ev] == expected
+    assert ev["t"][-1] - ev["t"][0] < 5000  # no spurious 2^24 us jumps
+    assert info.reordered >= 1
+
+
+def test_evt3_time_high_wrap(tmp_path) -> None:
+    TH, TL, Y, X = 0x8000, 0x6000, 0x0000, 0x2000
+    words = [TH | 0xFFE, TL | 0x010, Y | 1, X | 1, TH | 0xFFF, TH | 0x000, TL | 0x020, X | 2]
+    path = tmp_path / "wrap.raw"
+    path.write_bytes(_evt3_words(*words))
+    ev, _ = read_events(path)
+    assert list(ev["t"]) == [(0xFFE << 12) | 0x010, (0x1000 << 12) | 0x020]
+
+
+def test_geometry_from_generation_or_caller(tmp_path, rng) -> None:
+    from evgrasp.perception.events import evt2
+
+    body = evt2.encode(synthetic(100, rng)).tobytes()
+    gen3 = tmp_path / "gen3.raw"
+    gen3.write_bytes(b"% evt 2.0\n% plugin_name hal_plugin_gen3_fx3\n" + body)
+    assert read_events(gen3)[1].width == 640
+    bare = tmp_path / "bare.raw"
+    bare.write_bytes(b"% evt 2.0\n" + body)
+    with pytest.raises(EventError, match="geometry unknown"):
+        read_events(bare)
+    ev, info = read_events(bare, width=1280, height=720)
+    assert (info.width, info.height) == (1280, 720) and len(ev) == 100
+
+
+def test_bad_files_raise_clear_errors(tmp_path, rng) -> None:
+    from evgrasp.perception.events import evt2
+
+    empty = tmp_path / "empty.raw"
+    empty.write_bytes(b"")
+    with pytest.raises(EventError, match="empty"):
+        read_events(empty)
+    header = b"% evt 2.0\n% format EVT2;height=480;width=640\n% end\n"
+    garbage = tmp_path / "garbage.raw"
+    garbage.write_bytes(header + np.array([0x30000000, 0x7FFFFFFF], "<u4").tobytes())
+    with pytest.raises(EventError, match="unknown event type 0x3 at word 0"):
+        read_events(garbage)
+    impossible = tmp_path / "impossible.raw"
+    impossible.write_bytes(b"% evt 2.0\n% geometry 99999x480\n% end\n")
+    with pytest.raises(EventError, match="impossible geometry"):
+        read_events(impossible)
+    outside = tmp_path / "outside.raw"
+    ev = synthetic(10, rng)
+    ev["x"][3] = 700
+    outside.write_bytes(header + evt2.encode(ev).tobytes())
+    with pytest.raises(EventError, match="x=700"):
+        read_events(outside)
+    truncated = tmp_path / "truncated.raw"
+    good = synthetic(50, rng)
+    truncated.write_bytes(header + evt2.encode(good).tobytes() + b"\x01\x02\x03")
+    with pytest.warns(EventFileWarning, match="skipped 3 trailing bytes"):
+        back, info = read_events(truncated)
+    assert np.array_equal(back, good) and info.skipped_bytes == 3
+    with pytest.raises(EventError, match="no such file"):
+        read_events(tmp_path / "missing.raw")
+    with pytest.raises(EventError, match=r"not a readable|not an evgrasp"):
+        (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04garbage")
+        read_events(tmp_path / "bad.npz")
+
+
+def test_writer_refuses_bad_events_and_writes_nothing(tmp_path, rng) -> None:
+    ev = synthetic(100, rng)
+    unsorted = ev[::-1].copy()
+    for fmt, ext in (("evt2", ".raw"), ("dat", ".dat"), ("npz", ".npz"), ("hdf5", ".h5")):
+        target = tmp_path / f"out{ext}"
+        with pytest.raises(EventError, match="sorted"):
+            write_events(target, unsorted, 640, 480, format=fmt)
+        assert not target.exists()
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+    with pytest.raises(EventError, match="outside"):
+        write_events(tmp_path / "o.raw", ev, 320, 240)
+
+
+READERS = [("evt2", ".raw", b"% evt 2.0\n% format EVT2;height=480;width=640\n% end\n"),
+           ("evt3", ".raw", b"% evt 3.0\n% format EVT3;height=480;width=640\n% end\n"),
+           ("dat", ".dat", b"% Version 2\n% Width 640\n% Height 480\n\x0c\x08"),
+           ("npz", ".npz", b""), ("hdf5", ".h5", b"")]  # fmt: skip
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.binary(max_size=600), cut=st.integers(0, 600), which=st.integers(0, 4))
+def test_random_bytes_never_crash_any_reader(tmp_path, data: bytes, cut: int, which: int) -> None:
+    fmt, ext, header = READERS[which]
+    path = tmp_path / f"fuzz{ext}"
+    path.write_bytes((header + data)[: len(header) + cut])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", EventFileWarning)
+            ev, info = read_events(path, format=fmt)
+    except EventError:
+        return
+    assert ev.dtype == EVENT_DTYPE
+    assert np.all(np.diff(ev["t"]) >= 0)
+    if len(ev):
+        assert ev["x"].max() < info.width and ev["y"].max() < info.height
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(seed=st.integers(0, 2**32 - 1), cut=st.integers(0, 4000))
+def test_truncated_real_files_are_prefix_or_clear_error(tmp_path, seed: int, cut: int) -> None:
+    rng = np.random.default_rng(seed)
+    ev = synthetic(300, rng)
+    for fmt, ext in (("evt2", ".raw"), ("evt3", ".raw"), ("dat", ".dat")):
+        full = write_events(tmp_path / f"full_{fmt}{ext}", ev, 640, 480, format=fmt)
+        raw = full.read_bytes()
+        part = tmp_path / f"part_{fmt}{ext}"
+        part.write_bytes(raw[: min(cut, len(raw))])
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", EventFileWarning)
+                back, _ = read_events(part, format=fmt)
+        except EventError:
+            continue
+        # What was read is a prefix of the true events (in time order).
+        assert len(back) <= len(ev)
+        assert np.array_equal(back, ev[: len(back)]) or fmt == "evt3"
+
+
+def test_evt3_encoder_state_across_chunks(tmp_path, rng) -> None:
+    ev = synthetic(5000, rng, t_max=80_000_000)
+    parts = np.array_split(ev, 7)
+    path = write_events(tmp_path / "chunks.raw", iter(parts), 640, 480, format="evt3")
+    assert np.array_equal(read_events(path)[0], ev)
+    assert len(evt3_mod.encode(ev[:1])) >= 4
