@@ -166,6 +166,17 @@ def bench_io(args: argparse.Namespace) -> dict:
         out[f"{name}_events"] = count
         out[f"{name}_mev_per_s"] = count / best / 1e6
         log(f"bench: {name}: {count / best / 1e6:.1f} Mev/s")
+        from evgrasp.perception.events import accel, evt2
+
+        out["compiled_decoder"] = accel.available()
+        if accel.available():
+            evt2.Evt2Decoder.use_compiled = False
+            try:
+                slow = min(_timed(lambda p=path: read_events(p)) for _ in range(args.repeat))
+            finally:
+                evt2.Evt2Decoder.use_compiled = True
+            out[f"{name}_numpy_path_mev_per_s"] = count / slow / 1e6
+            log(f"bench: {name}: numpy path {count / slow / 1e6:.1f} Mev/s")
         if Wizard is not None:
             wiz = Wizard(encoding="evt2", fpath=str(path))
             ref = min(_timed(wiz.read) for _ in range(args.repeat))

@@ -227,3 +227,33 @@ def test_evt3_encoder_state_across_chunks(tmp_path, rng) -> None:
     path = write_events(tmp_path / "chunks.raw", iter(parts), 640, 480, format="evt3")
     assert np.array_equal(read_events(path)[0], ev)
     assert len(evt3_mod.encode(ev[:1])) >= 4
+
+
+def test_compiled_and_numpy_evt2_decoders_agree(rng) -> None:
+    from evgrasp.perception.events import accel, evt2
+
+    if not accel.available():
+        pytest.skip("numba not installed (optional 'fast' extra)")
+    ev = synthetic(30_000, rng, t_max=(1 << 34) - 10)
+    words = evt2.encode(ev)
+    # Sprinkle trigger / other / continued words, and wrap the 34-bit time once.
+    extra = np.array([0xA0000001, 0xE0000000, 0xF0000000], dtype=np.uint32)
+    words = np.insert(words, [10, 5000, 20000], extra)
+    wrapped = evt2.encode(make_events([5, 70], [1, 2], [3, 4], [1, 0]))
+    words = np.concatenate([words, wrapped])
+    outs = []
+    for compiled in (True, False):
+        d = evt2.Evt2Decoder()
+        d.use_compiled = compiled
+        outs.append((np.concatenate([d.decode(b) for b in np.array_split(words, 7)]), d))
+    (a, da), (b, db) = outs
+    assert np.array_equal(a, b)
+    assert da.counts == db.counts and da.time_high == db.time_high
+    assert a["t"][-1] == (1 << 34) + 70  # unwrapped past 2^34 us
+    bad = words.copy()
+    bad[123] = 0x30000000
+    for compiled in (True, False):
+        d = evt2.Evt2Decoder()
+        d.use_compiled = compiled
+        with pytest.raises(EventError, match="unknown event type 0x3 at word 123"):
+            d.decode(bad)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from evgrasp.perception.events import accel
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.types import EVENT_DTYPE
 
@@ -27,9 +28,32 @@ class Evt2Decoder:
         self.words = 0
         self.counts = {t: 0 for t in KNOWN_TYPES}
 
+    use_compiled = True
+
     def decode(self, words: np.ndarray) -> np.ndarray:
         """Decode uint32 words; raises :class:`EventError` on an unknown event type."""
         w = words.astype(np.uint32, copy=False)
+        if self.use_compiled and accel.available():
+            return self._decode_compiled(w)
+        return self._decode_numpy(w)
+
+    def _decode_compiled(self, w: np.ndarray) -> np.ndarray:
+        ev, th, seen, stats = accel.decode_evt2(w, self.time_high, self.seen_high)
+        if stats[9] >= 0:
+            i = int(stats[9])
+            raise EventError(
+                f"EVT2: unknown event type 0x{int(w[i] >> 28):X} at word {self.words + i} "
+                f"(0x{int(w[i]):08X}): damaged file or not EVT 2.0"
+            )
+        for key, j in zip(KNOWN_TYPES, (0, 1, 2, 3, 4, 5), strict=True):
+            self.counts[key] += int(stats[j])
+        self.time_high, self.seen_high = th, seen
+        self.max_x, self.max_y = int(stats[6]), int(stats[7])
+        self.sorted = stats[8] == 0
+        self.words += w.size
+        return ev
+
+    def _decode_numpy(self, w: np.ndarray) -> np.ndarray:
         kind = w >> 28
         is_cd = kind <= CD_ON
         high_pos = np.flatnonzero(kind == TIME_HIGH)
@@ -130,7 +154,7 @@ def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray
     The second half starts from the last TIME_HIGH of the first half, found by a short backward
     scan, so the halves are independent; the result equals ``decoder.decode(words)``.
     """
-    if words.size < 200_000:
+    if words.size < 200_000 or (decoder.use_compiled and accel.available()):
         return decoder.decode(words)
     mid = words.size // 2
     first, second = words[:mid], words[mid:]
