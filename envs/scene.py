@@ -220,6 +220,9 @@ def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
 HOME_Q = np.array([-math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
 """The ``home`` joint configuration in [rad] (same as ur5e.xml's keyframe)."""
 
+PARK_Q = np.array([math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
+"""A configuration that keeps the arm out of the overhead cameras' view, in [rad]."""
+
 
 def arm_qpos_indices(model: mujoco.MjModel) -> np.ndarray:
     """qpos addresses of the six arm joints, in UR order. Shape (6,)."""

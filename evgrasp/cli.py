@@ -43,8 +43,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_render)
 
+    p = sub.add_parser("experiment", help="reproduce the thesis's static-response experiments")
+    p.add_argument("which", choices=["sensitivity", "color", "reflectance", "accumulation", "all"])
+    p.add_argument("--out", required=True, help="output folder for PNG, CSV, JSON, report")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_lazy("evgrasp.experiments", "cmd_experiment"))
+
     _register_optional_commands(sub)
     return parser
+
+
+def _lazy(module: str, name: str) -> Callable[[argparse.Namespace], dict]:
+    """A command function imported only when the command runs (keeps ``--help`` fast)."""
+
+    def run(args: argparse.Namespace) -> dict:
+        import importlib
+
+        return getattr(importlib.import_module(module), name)(args)
+
+    return run
 
 
 def _register_optional_commands(sub) -> None:
@@ -55,7 +74,10 @@ def _register_optional_commands(sub) -> None:
         importlib.import_module(module).register(sub)
 
 
-_COMMAND_MODULES: tuple[str, ...] = ("evgrasp.perception.events.cli", "evgrasp.bench")
+_COMMAND_MODULES: tuple[str, ...] = (
+    "evgrasp.perception.events.cli",
+    "evgrasp.bench",
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -49,7 +49,14 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     return Path(path)
 
 
+def to_json(obj, **kw) -> str:
+    """``json.dumps`` that understands numpy scalars and arrays and paths."""
+    return json.dumps(obj, default=_default, **kw)
+
+
 def _default(obj):
+    if isinstance(obj, np.bool_):
+        return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, np.floating):

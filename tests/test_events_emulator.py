@@ -53,6 +53,7 @@ def test_reference_and_fast_static_paths_agree() -> None:
     preset = SMALL.with_(scene_lux=uniform_sensor_lux(SMALL, 0.02), pixel=PixelParams())
     duration = 12.0
     fast = EventEmulator(preset, seed=3)
+    fast.reset(gray, steady_state=False)  # the reference also starts with m = L everywhere
     lam = fast.photocurrent(gray)
     ev_fast = np.concatenate(list(fast.static(gray, duration)))
     ev_ref = simulate_reference(

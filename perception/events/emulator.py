@@ -144,14 +144,38 @@ class EventEmulator:
             r_off[self._hot_idx] += self._hot_half[self._hot_idx]
         return r_on, r_off
 
-    def reset(self, image: np.ndarray, t: float = 0.0) -> None:
-        """Start at time ``t`` [s] with the pixels adapted to ``image`` (no pending events)."""
+    def reset(self, image: np.ndarray, t: float = 0.0, steady_state: bool = True) -> None:
+        """Start at time ``t`` [s] with the pixels adapted to ``image``.
+
+        With ``steady_state`` (default) each pixel is where a long static view would leave it:
+        its memorised level has leaked for a random time since its last event (``min(E/r,
+        U/leak)``, the renewal process's age), so leak events are spread in phase. Without
+        it, every memorised level equals the present level (all pixels just fired).
+        """
         lam = self.photocurrent(image)
         self._lam = lam.ravel()
         self._level = np.log(self._lam)
-        self._diff[:] = 0.0
         self._t_last[:] = -np.inf
         self.t = float(t)
+        if steady_state:
+            r_on, r_off = self._rates(self._lam)
+            with np.errstate(divide="ignore"):
+                age = np.minimum(
+                    self.rng.standard_exponential(self._lam.size) / (r_on + r_off),
+                    self.rng.random(self._lam.size) / self._leak,
+                )
+            self._diff = (self._leak_slope * age).astype(np.float32)
+        else:
+            self._diff = np.zeros(self._lam.size, dtype=np.float32)
+
+    def distort(self, image: np.ndarray, nearest: bool = False) -> np.ndarray:
+        """Apply the preset's lens distortion to a pinhole image or mask (any dtype), (H, W)."""
+        if self._maps is None:
+            return image
+        src = image.astype(np.uint8) if image.dtype == bool else image
+        mode = cv2.INTER_NEAREST if nearest or image.dtype == bool else cv2.INTER_LINEAR
+        out = cv2.remap(src, *self._maps, mode, borderMode=cv2.BORDER_REPLICATE)
+        return out.astype(bool) if image.dtype == bool else out
 
     # ----------------------------------------------------------------------- static path
     def static(
