@@ -55,6 +55,7 @@ def test_projection_of_rendered_points(mount: str, camera: str) -> None:
     predicted = world_to_pixels(intr, camera_pose_world(model, data, camera), MARKERS)
     # centre_of_mass of pixel indices is in OpenCV's convention (pixel centres at integers).
     errors = [np.min(np.linalg.norm(found - p, axis=1)) for p in predicted]
+    print(f"{mount} {camera}: max projection error {max(errors):.3f} px")
     assert max(errors) <= 0.5, f"projection errors {np.round(errors, 3)} px"
 
 

@@ -55,4 +55,5 @@ def test_grasp_lift_and_fast_move_without_slip() -> None:
     move_joints(q, 0.3, 255)
     slip = np.linalg.norm(_cube_in_tcp(data) - rel_before)
     assert data.body("cube").xpos[0] > cube[0] + 0.29, "the move did not happen"
+    print(f"slip {slip * 1e3:.3f} mm")
     assert slip <= 0.002, f"cube slipped {slip * 1e3:.2f} mm"
