@@ -4,7 +4,7 @@ Intrinsic captures: the event camera sits at the world origin looking down -z (M
 convention; OpenCV +z is the same ray); a printed board (black ink 0.04, paper 0.85 reflectance,
 a one-square white margin) is placed by a mocap body at random poses in view:
 
-* distance 0.6-1.1 m along the optical axis (75 mm squares are 38-70 px wide),
+* distance 0.6-1.5 m along the optical axis (75 mm squares are 28-70 px wide),
 * tilt 0-35 deg about a random in-plane axis, roll -20..20 deg about the optical axis,
 * lateral offset uniform while the inner-corner area plus half a square stays 15 px inside
   the image (the white margin may leave the view).
@@ -93,7 +93,7 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def sample_board_pose(rng: np.random.Generator, model: mujoco.MjModel, board: Board,
-                      margin_px: float = 15.0, distance: tuple[float, float] = (0.6, 1.1),
+                      margin_px: float = 15.0, distance: tuple[float, float] = (0.6, 1.5),
                       ) -> np.ndarray:  # fmt: skip
     """A random in-view board pose in the OpenCV camera frame (camera at origin). (4, 4)."""
     intr = camera_intrinsics(model, "event_camera")
@@ -110,7 +110,7 @@ def sample_board_pose(rng: np.random.Generator, model: mujoco.MjModel, board: Bo
         R = _rotation(np.array([0.0, 0.0, 1.0]), roll) @ np.diag([1.0, -1.0, -1.0])
         R = _rotation(np.array([math.cos(phi), math.sin(phi), 0.0]), tilt) @ R
         half_w, half_h = 0.5 * d * intr.width / intr.fx, 0.5 * d * intr.height / intr.fy
-        t = np.array([rng.uniform(-0.4, 0.4) * half_w, rng.uniform(-0.4, 0.4) * half_h, d])
+        t = np.array([rng.uniform(-1, 1) * half_w, rng.uniform(-1, 1) * half_h, d])
         pc = outer @ R.T + t
         if np.any(pc[:, 2] <= 0.2):
             continue

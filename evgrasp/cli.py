@@ -77,6 +77,7 @@ def _register_optional_commands(sub) -> None:
 _COMMAND_MODULES: tuple[str, ...] = (
     "evgrasp.perception.events.cli",
     "evgrasp.bench",
+    "evgrasp.calibrate_cli",
 )
 
 

@@ -12,8 +12,9 @@ Modes (thesis chapter 4):
   truth): the board's apparent square size is estimated from the frame's autocorrelation, and
   the closing kernel is a quarter of a square (odd, 3..21 px), the blur a third of that.
   Several scales around that estimate are tried, smallest first.
-* ``extra`` - adaptive plus extra morphology: an opening (erosion then dilation) that removes
-  isolated noise events before the closing, and contrast equalisation.
+* ``extra`` - adaptive plus extra operations: an opening (erosion then dilation) that removes
+  isolated noise events before the closing, contrast equalisation, and, if the quad-based
+  detector still fails, OpenCV's sector-based ``findChessboardCornersSB`` on the same frame.
 
 Sub-pixel refinement runs ``cv2.cornerSubPix`` on ``log(1 + counts)``, lightly smoothed (sigma =
 square / 12), not on the binarised mask: the log turns the sensor's multiplicative pixel-to-
@@ -101,9 +102,10 @@ def enhance(counts: np.ndarray, mode: str = "extra", scale: float | None = None)
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
         img = cv2.morphologyEx(img, cv2.MORPH_OPEN, k)
     img = cv2.GaussianBlur(img, (blur, blur), 0)
-    img = cv2.morphologyEx(
-        img, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (close, close))
-    )
+    # The thesis's square kernel for "fixed"; a disc otherwise, so that rotated boards are
+    # treated alike (a square kernel bridges diagonal neighbours of rotated squares).
+    shape = cv2.MORPH_RECT if mode == "fixed" else cv2.MORPH_ELLIPSE
+    img = cv2.morphologyEx(img, cv2.MORPH_CLOSE, cv2.getStructuringElement(shape, (close, close)))
     img = cv2.bilateralFilter(img, 9, 50, 5)
     if mode == "extra":
         img = cv2.equalizeHist(img)
@@ -138,6 +140,16 @@ def detect_board(counts: np.ndarray, board: BoardSpec, mode: str = "extra") -> B
         if ok:
             refined = refine_corners(counts, corners.reshape(-1, 2))
             return BoardDetection(refined, mode, scale)
+    if mode == "extra":
+        # Extra step: OpenCV's sector-based detector on the enhanced frame, which tolerates
+        # strong rotation and perspective better than the quad-based one.
+        for scale in scales[:3]:
+            enhanced = enhance(counts, mode, scale)
+            sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+            ok, corners = cv2.findChessboardCornersSB(enhanced, board.pattern, flags=sb_flags)
+            if ok:
+                refined = refine_corners(counts, corners.reshape(-1, 2))
+                return BoardDetection(refined, mode, scale)
     return BoardDetection(None, mode, None)
 
 

@@ -43,7 +43,10 @@ def distortion_maps(preset: SensorPreset) -> tuple[np.ndarray, np.ndarray]:
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
     # For each distorted sensor pixel, the undistorted ray, re-projected with the same K.
-    und = cv2.undistortPoints(pts, preset.K, preset.dist_coeffs, P=preset.K)
+    # Iterate the inverse to convergence (OpenCV's default 5 iterations leave ~0.05 px at the
+    # image corners for the EVK1's k2).
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+    und = cv2.undistortPoints(pts, preset.K, preset.dist_coeffs, None, preset.K, criteria=criteria)
     map_xy = und.reshape(h, w, 2).astype(np.float32)
     return map_xy[..., 0].copy(), map_xy[..., 1].copy()
 

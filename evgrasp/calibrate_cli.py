@@ -1,0 +1,29 @@
+"""Registers ``evgrasp calibrate`` without importing MuJoCo until the command runs."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    from evgrasp import cli
+
+    p = sub.add_parser("calibrate", help="static event-camera calibration (and hand-eye)")
+    p.add_argument("--sim", action="store_true", help="simulated captures with ground truth")
+    p.add_argument("--hand-eye", action="store_true", help="eye-in-hand camera-to-flange")
+    p.add_argument("--recordings", nargs="+", help="event files (or folders), one per pose")
+    p.add_argument("--flat", help="optional recording of a uniform surface (flat field)")
+    p.add_argument("--poses", type=int, help="simulated poses (50 intrinsic, 12 hand-eye)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--accumulate", type=float, default=20.0, help="seconds per view")
+    p.add_argument("--via-files", help="write simulated views as RAW here, calibrate from them")
+    p.add_argument("--squares-x", type=int, default=9)
+    p.add_argument("--squares-y", type=int, default=7)
+    p.add_argument("--square-size", type=float, default=0.075, help="[m]")
+    p.add_argument("--out", help="OpenCV YAML (a ROS camera_info YAML is written beside it)")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cli._lazy("evgrasp.calibration_job", "cmd_calibrate"))
+
+
+__all__ = ["argparse", "register"]

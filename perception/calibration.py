@@ -1,0 +1,186 @@
+"""Static event-camera calibration (thesis chapter 4) with OpenCV, and hand-eye calibration.
+
+Pipeline per view: accumulated count frame -> (optional flat-field division) -> Algorithm 1
+(:mod:`.board_detection`) -> sub-pixel corners. Then Zhang's method, ``cv2.calibrateCamera``
+(Levenberg-Marquardt) with k1, k2 (tangential distortion and k3 fixed to 0; skew is not
+estimated by OpenCV, so ``skew`` is reported as 0, fixed).
+
+Outlier rule: after a first calibration, views whose own RMS reprojection error exceeds
+``max(2.5 x median view RMS, median + 0.25 px)`` are dropped and the calibration is repeated once.
+
+Flat field: the sensor's pixel-to-pixel rate spread is fixed-pattern noise. A 20 s capture of a
+uniform surface (``flat``) divides it out of every view before corner refinement; optional.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from evgrasp.perception.board_detection import BoardDetection, BoardSpec, detect_board
+from evgrasp.perception.errors import PerceptionError
+
+CALIB_FLAGS = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
+MIN_VIEWS = 4
+
+
+@dataclass
+class Intrinsics:
+    """Pinhole + radial distortion (OpenCV), pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    skew: float = 0.0
+    k1: float = 0.0
+    k2: float = 0.0
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, self.skew, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def dist(self) -> np.ndarray:
+        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
+
+    def as_dict(self) -> dict:
+        return {k: float(getattr(self, k)) for k in ("fx", "fy", "cx", "cy", "skew", "k1", "k2")}
+
+
+@dataclass
+class CalibrationResult:
+    """Result of :func:`calibrate_views`."""
+
+    intrinsics: Intrinsics
+    rms_px: float
+    width: int
+    height: int
+    view_rms_px: list[float]
+    used_views: list[int]
+    dropped_views: list[int] = field(default_factory=list)
+    rvecs: list[np.ndarray] = field(default_factory=list, repr=False)
+    tvecs: list[np.ndarray] = field(default_factory=list, repr=False)
+
+
+def flat_field(counts: np.ndarray) -> np.ndarray:
+    """Per-pixel relative response from a uniform-surface capture, mean 1. (H, W) float."""
+    c = np.asarray(counts, dtype=np.float64)
+    c = c.sum(axis=0) if c.ndim == 3 else c
+    if c.mean() <= 0:
+        raise PerceptionError("flat-field capture has no events")
+    return np.maximum(c / c.mean(), 0.05)
+
+
+def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra",
+                 flat: np.ndarray | None = None) -> list[BoardDetection]:  # fmt: skip
+    """Detect the board in every frame; corners refined on flat-fielded counts if ``flat``."""
+    out = []
+    for f in frames:
+        c = np.asarray(f, dtype=np.float64)
+        c = c.sum(axis=0) if c.ndim == 3 else c
+        det = detect_board(c, board, mode)
+        if det.found and flat is not None:
+            from evgrasp.perception.board_detection import refine_corners
+
+            det = BoardDetection(refine_corners(c / flat, det.corners), det.mode, det.scale_px)
+        out.append(det)
+    return out
+
+
+def _calibrate(obj, img, size):
+    rms, K, D, rvecs, tvecs = cv2.calibrateCamera(obj, img, size, None, None, flags=CALIB_FLAGS)
+    errs = []
+    for o, i, r, t in zip(obj, img, rvecs, tvecs, strict=True):
+        proj, _ = cv2.projectPoints(o, r, t, K, D)
+        errs.append(float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - i) ** 2, axis=1)))))
+    return rms, K, D, rvecs, tvecs, errs
+
+
+def calibrate_views(detections: list[BoardDetection], board: BoardSpec, size: tuple[int, int],
+                    drop_outliers: bool = True) -> CalibrationResult:  # fmt: skip
+    """Zhang calibration over the views where the board was found. ``size`` = (W, H)."""
+    idx = [i for i, d in enumerate(detections) if d.found]
+    if len(idx) < MIN_VIEWS:
+        raise PerceptionError(
+            f"board found in {len(idx)} of {len(detections)} views; at least {MIN_VIEWS} needed"
+        )
+    objp = board.object_points().astype(np.float32)
+    obj = [objp] * len(idx)
+    img = [detections[i].corners.astype(np.float32) for i in idx]
+    rms, K, D, rv, tv, errs = _calibrate(obj, img, size)
+    dropped: list[int] = []
+    if drop_outliers and len(idx) > MIN_VIEWS:
+        med = float(np.median(errs))
+        limit = max(2.5 * med, med + 0.25)
+        keep = [k for k, e in enumerate(errs) if e <= limit]
+        if len(keep) < len(idx) and len(keep) >= MIN_VIEWS:
+            dropped = [idx[k] for k in range(len(idx)) if k not in keep]
+            idx = [idx[k] for k in keep]
+            obj, img = [objp] * len(idx), [img[k] for k in keep]
+            rms, K, D, rv, tv, errs = _calibrate(obj, img, size)
+    intr = Intrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), 0.0,
+                      float(D.ravel()[0]), float(D.ravel()[1]))  # fmt: skip
+    return CalibrationResult(intr, float(rms), size[0], size[1], errs, idx, dropped, list(rv),
+                             list(tv))  # fmt: skip
+
+
+def calibrate_groups(detections: list[BoardDetection], board: BoardSpec, size: tuple[int, int],
+                     groups: int = 4) -> list[CalibrationResult | None]:  # fmt: skip
+    """The thesis's table 2: calibrate consecutive groups of views separately."""
+    bounds = np.linspace(0, len(detections), groups + 1).round().astype(int)
+    out: list[CalibrationResult | None] = []
+    for a, b in itertools.pairwise(bounds):
+        part = detections[a:b]
+        try:
+            res = calibrate_views(part, board, size)
+            res.used_views = [a + i for i in res.used_views]
+            res.dropped_views = [a + i for i in res.dropped_views]
+            out.append(res)
+        except PerceptionError:
+            out.append(None)
+    return out
+
+
+def board_pose(detection: BoardDetection, board: BoardSpec, intr: Intrinsics) -> np.ndarray:
+    """Board pose in the OpenCV camera frame by ``cv2.solvePnP``. (4, 4)."""
+    if not detection.found:
+        raise PerceptionError("no board in this view")
+    ok, rvec, tvec = cv2.solvePnP(board.object_points(), detection.corners, intr.K, intr.dist,
+                                  flags=cv2.SOLVEPNP_ITERATIVE)  # fmt: skip
+    if not ok:
+        raise PerceptionError("solvePnP failed")
+    T = np.eye(4)
+    T[:3, :3], _ = cv2.Rodrigues(rvec)
+    T[:3, 3] = tvec.ravel()
+    return T
+
+
+def hand_eye(T_base_flange: list[np.ndarray], T_cam_board: list[np.ndarray],
+             method: int = cv2.CALIB_HAND_EYE_PARK) -> np.ndarray:  # fmt: skip
+    """Eye-in-hand: camera pose in the flange frame from >= 3 pose pairs (``cv2.calibrateHandEye``).
+
+    Args:
+        T_base_flange: Flange (UR tool0) poses in the UR base frame, each (4, 4).
+        T_cam_board: Board poses in the OpenCV camera frame, each (4, 4).
+    """
+    if len(T_base_flange) != len(T_cam_board) or len(T_base_flange) < 3:
+        raise PerceptionError(f"hand-eye needs >= 3 pose pairs, got {len(T_base_flange)}")
+    R, t = cv2.calibrateHandEye(
+        [T[:3, :3] for T in T_base_flange], [T[:3, 3] for T in T_base_flange],
+        [T[:3, :3] for T in T_cam_board], [T[:3, 3] for T in T_cam_board], method=method,
+    )  # fmt: skip
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = R, t.ravel()
+    return out
+
+
+def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
+    """(translation error [mm], rotation error [deg]) between two poses."""
+    dt = float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]) * 1e3)
+    c = (np.trace(T_est[:3, :3].T @ T_true[:3, :3]) - 1) / 2
+    return dt, math.degrees(math.acos(float(np.clip(c, -1, 1))))

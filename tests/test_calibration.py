@@ -1,0 +1,100 @@
+"""Static calibration and hand-eye (small versions of the acceptance checks), files, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from test_cli import run_cli
+
+from evgrasp.calibration_job import (
+    calibrate_frames,
+    frames_from_recordings,
+    simulate_intrinsic_captures,
+)
+from evgrasp.envs.calibration_scenes import Board
+from evgrasp.perception.board_detection import BoardSpec
+from evgrasp.perception.calibration import flat_field
+from evgrasp.perception.calibration_io import read_opencv_yaml
+from evgrasp.perception.events.io import write_events
+from evgrasp.perception.events.types import make_events
+
+
+def test_sim_calibration_small_close_to_truth(tmp_path) -> None:
+    out = tmp_path / "calib.yaml"
+    proc = run_cli(
+        "calibrate", "--sim", "--poses", "10", "--seed", "4", "--out", str(out), "--json"
+    )
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(r["detection_rate"]) == {"fixed", "adaptive", "extra"}
+    assert r["detection_rate"]["extra"] >= 0.9 and r["n_views"] >= 9
+    for k in ("fx", "fy", "cx", "cy"):
+        assert r["relative_error"][k] < 0.01, k
+    assert r["abs_error"]["k1"] < 0.03
+    assert r["rms_px"] < 0.35
+    assert r["intrinsics"]["skew"] == 0 and set(r["ground_truth"]) >= {"fx", "k2"}
+    intr, w, h, _ = read_opencv_yaml(out)
+    assert (w, h) == (640, 480) and intr.fx == pytest.approx(r["intrinsics"]["fx"])
+    ros = (tmp_path / "calib_camera_info.yaml").read_text()
+    assert "distortion_model: plumb_bob" in ros and "camera_matrix:" in ros
+
+
+def test_hand_eye_small() -> None:
+    from evgrasp.calibration_hand_eye import run_hand_eye_sim
+
+    r = run_hand_eye_sim(10, seed=2, accumulate=20.0, quiet=True)
+    assert r["n_views"] >= 9
+    assert r["translation_error_mm"] <= 2.0 and r["rotation_error_deg"] <= 0.2
+
+
+def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
+    board = Board()
+    spec = BoardSpec()
+    paths, flat, truth = simulate_intrinsic_captures(5, 7, 6.0, board, raw_dir=tmp_path, quiet=True)
+    from_files, size = frames_from_recordings(paths)
+    mem, _, _ = simulate_intrinsic_captures(5, 7, 6.0, board, quiet=True, events=True)
+    assert size == (640, 480)
+    for a, b in zip(from_files, mem, strict=True):
+        assert np.array_equal(a, b)
+    ra = calibrate_frames(from_files, flat_field(flat), spec, size, truth)
+    rb = calibrate_frames(mem, flat_field(flat), spec, size, truth)
+    assert ra["intrinsics"] == rb["intrinsics"] and ra["rms_px"] == rb["rms_px"]
+
+
+def test_bad_recordings_are_clear_errors(tmp_path) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    proc = run_cli("calibrate", "--recordings", str(empty), "--out", str(tmp_path / "c.yaml"))
+    assert proc.returncode == 2 and "no event recordings" in proc.stderr
+    rng = np.random.default_rng(0)
+    noise = tmp_path / "noise"
+    noise.mkdir()
+    for i in range(4):
+        n = 2000
+        ev = make_events(np.sort(rng.integers(0, 1_000_000, n)), rng.integers(0, 640, n),
+                         rng.integers(0, 480, n), rng.integers(0, 2, n))  # fmt: skip
+        write_events(noise / f"pose_{i}.raw", ev, 640, 480)
+    proc = run_cli("calibrate", "--recordings", str(noise), "--out", str(tmp_path / "c.yaml"))
+    assert proc.returncode == 2 and "pose_0.raw" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "c.yaml").exists()
+    write_events(noise / "small.raw", make_events([1, 2], [1, 2], [1, 2], [0, 1]), 320, 240)
+    proc = run_cli("calibrate", "--recordings", str(noise))
+    assert proc.returncode == 2 and "different resolutions" in proc.stderr
+    proc = run_cli("calibrate", "--recordings", str(tmp_path / "missing.raw"))
+    assert proc.returncode == 2 and "missing.raw" in proc.stderr
+
+
+def test_yaml_reader_rejects_other_files(tmp_path) -> None:
+    from evgrasp.perception.errors import PerceptionError
+
+    bad = tmp_path / "bad.yaml"
+    fs = cv2.FileStorage(str(bad), cv2.FILE_STORAGE_WRITE)
+    fs.write("something", 1)
+    fs.release()
+    with pytest.raises(PerceptionError, match="camera_matrix"):
+        read_opencv_yaml(bad)
+    with pytest.raises(PerceptionError, match="does not exist"):
+        read_opencv_yaml(tmp_path / "none.yaml")
