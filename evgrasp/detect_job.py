@@ -1,0 +1,280 @@
+"""``evgrasp detect``: randomized simulated trials (or a recording) of transparent-cube detection.
+
+Each simulated trial: a randomized scene (cube position/yaw on the sponge, light intensity and
+direction, sponge shade, sensor noise seed); the arm servos the eye-in-hand cameras to the
+observation pose (event camera straight down, 0.36 m above the sponge top) and holds still;
+the event camera accumulates ``--accumulate`` seconds (fast static path); the depth camera
+measures the sponge through the cube; the cube is detected and localised in the UR base frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+
+from evgrasp.controllers.pose_ik import solve_pose
+from evgrasp.envs.cameras import (
+    camera_intrinsics,
+    camera_pose_world,
+    camera_to_flange,
+)
+from evgrasp.envs.randomization import sample_scene
+from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.envs.scene import (
+    HOME_Q,
+    SPONGE_SIZE,
+    SceneOptions,
+    arm_actuator_indices,
+    build_scene,
+    reset_home,
+)
+from evgrasp.io_utils import log, write_png
+from evgrasp.perception.cube_detection import CubeDetection, detect_cube, localise, silhouette_mask
+from evgrasp.perception.events import EventEmulator
+from evgrasp.progress import Progress
+
+OBSERVATION_HEIGHT = 0.36
+"""Event camera height above the sponge top at the observation pose, [m]."""
+DEFAULT_WINDOW_S = 2.0
+"""Default accumulation window [s]: the accumulation experiment's contrast peaks at 1-2 s; 2 s
+is the shortest window the detection issue asks to be robust for."""
+
+
+@dataclass
+class Observation:
+    counts: np.ndarray
+    depth: np.ndarray
+    T_world_cam: np.ndarray
+    T_world_depth: np.ndarray
+    window_s: float
+
+
+def observation_pose(model: mujoco.MjModel, offset_xy=(0.0, 0.0)) -> np.ndarray:
+    """Joint targets putting the event camera straight down above the sponge. (6,) [rad]."""
+    sponge = model.body("sponge").pos
+    T_cam = np.eye(4)
+    T_cam[:3, :3] = np.diag([1.0, -1.0, -1.0])  # OpenCV: z down, image x = world x
+    T_cam[:3, 3] = [sponge[0] + offset_xy[0], sponge[1] + offset_xy[1],
+                    SPONGE_SIZE[2] + OBSERVATION_HEIGHT]  # fmt: skip
+    T_fc = camera_to_flange(model, "event_camera")
+    return solve_pose(model, T_cam @ np.linalg.inv(T_fc), HOME_Q)
+
+
+def servo_to(
+    model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray, duration: float = 2.0
+) -> None:
+    """Stream a smooth joint trajectory to the position servos, then hold still."""
+    act = arm_actuator_indices(model)
+    q0 = data.ctrl[act].copy()
+    n = int(duration / model.opt.timestep)
+    for i in range(n):
+        s = min(1.0, (i + 1) / (0.75 * n))
+        data.ctrl[act] = q0 + (q - q0) * s * s * (3 - 2 * s)
+        mujoco.mj_step(model, data)
+
+
+def observe(model, data, renderer: SceneRenderer, em: EventEmulator, window: float,
+            rng: np.random.Generator) -> Observation:  # fmt: skip
+    rad = renderer.radiance(data)
+    depth = renderer.depth(data, rng)
+    em.reset(rad)
+    counts = em.accumulate_static(rad, window)
+    return Observation(counts, depth, camera_pose_world(model, data, "event_camera"),
+                       camera_pose_world(model, data, "depth_camera"), window)  # fmt: skip
+
+
+def sponge_height_under(
+    obs: Observation, model, xy_guess: np.ndarray, radius: float = 0.02
+) -> float:
+    """Median world z of depth points within ``radius`` of ``xy_guess`` (through the cube)."""
+    intr = camera_intrinsics(model, "depth_camera")
+    z = obs.depth
+    v, u = np.nonzero(z > 0)
+    d = z[v, u]
+    pts_cam = np.stack([(u - intr.cx) / intr.fx * d, (v - intr.cy) / intr.fy * d, d], axis=1)
+    pts = pts_cam @ obs.T_world_depth[:3, :3].T + obs.T_world_depth[:3, 3]
+    near = np.linalg.norm(pts[:, :2] - xy_guess, axis=1) < radius
+    if near.sum() < 20:
+        return float(SPONGE_SIZE[2])
+    return float(np.median(pts[near, 2]))
+
+
+def detect_and_localise(obs: Observation, model, cube_size: float, K, dist):
+    T = obs.T_world_cam
+    sponge = model.body("sponge").pos
+    # Expected silhouette area of a cube on the sponge below the image centre.
+    centre = np.array([T[0, 3], T[1, 3], SPONGE_SIZE[2] + cube_size / 2])
+    shape = obs.counts.shape[-2:]
+    expected = float(silhouette_mask(centre, 0.3, cube_size, K, dist, T, shape).sum())
+    det = detect_cube(obs.counts, obs.window_s, expected_area_px=expected, shape=shape)
+    if not det.found:
+        return det, None
+    pt = cv2.undistortPoints(np.array([[det.centroid_px]], np.float64), K, dist).reshape(2)
+    ray = T[:3, :3] @ np.array([pt[0], pt[1], 1.0])
+    guess = (T[:3, 3] + (SPONGE_SIZE[2] - T[2, 3]) / ray[2] * ray)[:2]
+    del sponge
+    z_bottom = sponge_height_under(obs, model, guess)
+    return det, localise(det, z_bottom, cube_size, K, dist, T)
+
+
+def yaw_error_deg(a: float, b: float) -> float:
+    d = (a - b) % (math.pi / 2)
+    return math.degrees(min(d, math.pi / 2 - d))
+
+
+def true_yaw(data: mujoco.MjData) -> float:
+    R = data.body("cube").xmat.reshape(3, 3)
+    return math.atan2(R[1, 0], R[0, 0]) % (math.pi / 2)
+
+
+def annotate(counts: np.ndarray, det: CubeDetection, text: str = "") -> np.ndarray:
+    """Accumulated frame with the detected outline and axes drawn. (H, W, 3) uint8."""
+    c = counts.sum(axis=0) if counts.ndim == 3 else counts
+    hi = max(np.percentile(c, 99), 1)
+    img = 255 - (255 * np.clip(c / hi, 0, 1)).astype(np.uint8)
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    if det.found:
+        cv2.polylines(img, [np.round(det.corners_px).astype(np.int32)], True, (255, 0, 0), 2)
+        cx, cy = det.centroid_px
+        a = math.radians(det.angle_deg or 0.0)
+        for ang, col in ((a, (255, 0, 0)), (a + math.pi / 2, (0, 160, 0))):
+            p2 = (int(cx + 30 * math.cos(ang)), int(cy + 30 * math.sin(ang)))
+            cv2.arrowedLine(img, (int(cx), int(cy)), p2, col, 2)
+    label = text or ("cube" if det.found else f"not found: {det.reason}")
+    cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (200, 0, 0), 2)
+    return img
+
+
+def _stats(values: list[float]) -> dict:
+    if not values:
+        return {"median": None, "p95": None, "max": None}
+    v = np.asarray(values)
+    return {
+        "median": float(np.median(v)),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+    }
+
+
+def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
+            calib: str | None = None, save_images: Path | None = None,
+            quiet: bool = False) -> dict:  # fmt: skip
+    """Randomized trials with a cube, plus ``empty_trials`` scenes without one."""
+    from evgrasp.perception.calibration_io import read_opencv_yaml
+
+    rng = np.random.default_rng(seed)
+    pos_err, yaw_err, failures, times = [], [], [], []
+    detected = false_pos = 0
+    intr_override = read_opencv_yaml(calib)[0] if calib else None
+    with Progress(trials + empty_trials, "detect", enabled=not quiet) as bar:
+        for k in range(trials + empty_trials):
+            with_cube = k < trials
+            opts = sample_scene(rng, SceneOptions(include_cube=with_cube))
+            model = build_scene(opts)
+            data = mujoco.MjData(model)
+            reset_home(model, data)
+            servo_to(model, data, observation_pose(model))
+            renderer = SceneRenderer(model)
+            em = EventEmulator(seed=int(rng.integers(2**31)))
+            rad = renderer.radiance(data)
+            depth = renderer.depth(data, rng)
+            # Timed: static accumulation (fast path) + detection + localisation.
+            t0 = time.perf_counter()
+            em.reset(rad)
+            counts = em.accumulate_static(rad, window)
+            obs = Observation(counts, depth, camera_pose_world(model, data, "event_camera"),
+                              camera_pose_world(model, data, "depth_camera"), window)  # fmt: skip
+            if intr_override is not None:
+                K, dist = intr_override.K, intr_override.dist
+            else:
+                K, dist = em.preset.K, em.preset.dist_coeffs
+            det, pose = detect_and_localise(obs, model, opts.cube_size, K, dist)
+            times.append(time.perf_counter() - t0)
+            renderer.close()
+            if with_cube:
+                if pose is not None:
+                    detected += 1
+                    truth = data.body("cube").xpos
+                    pos_err.append(float(np.linalg.norm(pose.position - truth) * 1e3))
+                    yaw_err.append(yaw_error_deg(pose.yaw, true_yaw(data)))
+                else:
+                    failures.append({"trial": k, "reason": det.reason})
+            elif det.found:
+                false_pos += 1
+            if save_images is not None:
+                text = (f"err {pos_err[-1]:.1f} mm {yaw_err[-1]:.2f} deg" if with_cube and pose
+                        else "")  # fmt: skip
+                write_png(save_images / f"trial_{k:03d}.png", annotate(obs.counts, det, text))
+            bar.update(1)
+    return {
+        "trials": trials,
+        "detected": detected,
+        "detection_rate": detected / trials if trials else 0.0,
+        "position_error_mm": _stats(pos_err),
+        "yaw_error_deg": _stats(yaw_err),
+        "false_positives": false_pos,
+        "empty_trials": empty_trials,
+        "window_s": window,
+        "failures": failures,
+        "seconds_per_detection": _stats(times),
+        "intrinsics": "calibrated" if calib else "ground_truth",
+    }
+
+
+def run_recording(path: str, calib: str | None, out_png: str | None, window: float | None) -> dict:
+    from evgrasp.perception.events.accumulate import count_frames
+    from evgrasp.perception.events.io import read_events
+
+    ev, info = read_events(path)
+    if len(ev) == 0:
+        det = CubeDetection(False, "recording has no events")
+        span = 1.0
+        counts = np.zeros((2, info.height, info.width))
+    else:
+        t0 = int(ev["t"][0])
+        span = (int(ev["t"][-1]) - t0) / 1e6 if window is None else window
+        counts = count_frames(ev, (info.height, info.width), t0, t0 + int(span * 1e6) + 1)
+        det = detect_cube(counts, max(span, 1e-6))
+    out = {"file": path, "found": det.found, "reason": det.reason, "window_s": span,
+           "centroid_px": det.centroid_px, "angle_deg": det.angle_deg,
+           "confidence": det.confidence}  # fmt: skip
+    if out_png:
+        write_png(out_png, annotate(counts, det))
+        out["png"] = out_png
+    if calib:
+        out["calibration"] = calib
+    return out
+
+
+def cmd_detect(args: argparse.Namespace) -> dict:
+    if args.accumulate is not None and not args.accumulate > 0:
+        raise ValueError(f"--accumulate must be positive, got {args.accumulate}")
+    if args.calib and not Path(args.calib).is_file():
+        raise ValueError(f"calibration file {args.calib!r} does not exist")
+    if args.recording:
+        result = run_recording(args.recording, args.calib, args.out or "detection.png",
+                               args.accumulate)  # fmt: skip
+        if not args.json:
+            print("found" if result["found"] else f"not found: {result['reason']}")
+        return result
+    if not args.sim:
+        raise ValueError("give --sim or --recording FILE")
+    save = Path(args.save_images) if args.save_images else None
+    if save is not None:
+        save.mkdir(parents=True, exist_ok=True)
+    result = run_sim(args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
+                     args.empty_trials, args.calib, save, args.quiet)  # fmt: skip
+    if not args.json:
+        pe, ye = result["position_error_mm"], result["yaw_error_deg"]
+        print(f"detected {result['detected']}/{result['trials']}; position error median "
+              f"{pe['median']} mm, p95 {pe['p95']}; yaw median {ye['median']} deg; false "
+              f"positives {result['false_positives']}/{result['empty_trials']}")  # fmt: skip
+    log(f"detect: {np.mean([result['seconds_per_detection']['median'] or 0]):.2f} s/detection")
+    return result
