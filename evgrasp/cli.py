@@ -67,6 +67,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_lazy("evgrasp.detect_job", "cmd_detect"))
 
+    p = sub.add_parser("demo", help="the scripted grasp demo (randomized episodes in MuJoCo)")
+    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    p.add_argument("--video", help="MP4 of the first episodes (external view + event inset)")
+    p.add_argument("--video-episodes", type=int, default=1)
+    p.add_argument("--oracle", action="store_true", help="use the true cube pose (debugging)")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_lazy("evgrasp.demo", "cmd_demo"))
+
     _register_optional_commands(sub)
     return parser
 

@@ -1,0 +1,197 @@
+"""The scripted grasp policy: a state machine over the robot / event / depth interfaces.
+
+observe -> hold still and accumulate -> detect and localise -> pre-grasp above the cube,
+aligned with its yaw -> descend -> close -> lift -> verify. Retries: a second observation pose
+when detection fails; one re-observe and retry when the grasp fails. Any failure ends with the
+arm retreating to a safe pose and a reason; nothing raises out of :meth:`GraspPolicy.run`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from evgrasp.controllers.errors import ControllerError
+from evgrasp.controllers.ik_controller import IKController, cartesian_path
+from evgrasp.controllers.interfaces import DepthSource, EventSource, Robot
+from evgrasp.perception.cube_detection import CubePose
+from evgrasp.perception.cube_perception import CubePerception
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Policy parameters. Lengths in [m], speeds in [m/s], windows in [s]."""
+
+    window_s: float = 2.0
+    pregrasp_height: float = 0.10
+    lift_height: float = 0.15
+    speed: float = 0.25
+    accel: float = 0.8
+    slow_speed: float = 0.08
+    close_command: int = 255
+    verify_hold_s: float = 1.0
+    workspace_min: tuple[float, float, float] = (-0.6, 0.15, 0.0)
+    workspace_max: tuple[float, float, float] = (0.6, 0.85, 0.8)
+
+
+@dataclass
+class PolicyResult:
+    success: bool
+    phase: str
+    reason: str = ""
+    cube: CubePose | None = None
+    attempts: int = 0
+    tracking_rms_mm: float = 0.0
+    max_joint_step_rad: float = 0.0
+    log: list[str] = field(default_factory=list)
+
+
+def top_down(yaw: float) -> np.ndarray:
+    """TCP rotation: tool z down, fingers closing along (cos yaw, sin yaw, 0)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+class GraspPolicy:
+    """Args: robot, event source, depth source, perception, IK controller, observation joint
+    poses (first and fallback), safe joint pose, configuration."""
+
+    def __init__(self, robot: Robot, events: EventSource, depth: DepthSource | None,
+                 perception: CubePerception, ik: IKController, observe_q: list[np.ndarray],
+                 safe_q: np.ndarray, config: PolicyConfig | None = None) -> None:  # fmt: skip
+        self.robot, self.events, self.depth, self.perception = robot, events, depth, perception
+        self.ik, self.observe_q, self.safe_q = ik, observe_q, safe_q
+        self.c = config or PolicyConfig()
+        self._track: list[float] = []
+        self._max_step = 0.0
+
+    # -- motion helpers ---------------------------------------------------------------
+    def _move_tcp(self, T_goal: np.ndarray, speed: float) -> None:
+        lo, hi = np.array(self.c.workspace_min), np.array(self.c.workspace_max)
+        if np.any(T_goal[:3, 3] < lo) or np.any(T_goal[:3, 3] > hi):
+            raise ControllerError(
+                f"target {np.round(T_goal[:3, 3], 3).tolist()} is outside the workspace"
+            )
+        q = self.robot.joint_positions()
+        self.ik.reset(q)
+        T0 = self.ik.tcp_pose()
+        prev = q
+        for T in cartesian_path(T0, T_goal, speed, self.c.accel, self.robot.control_period_s):
+            q_cmd = self.ik.step(T, self.robot.joint_positions())
+            self._max_step = max(self._max_step, float(np.max(np.abs(q_cmd - prev))))
+            prev = q_cmd
+            self.robot.servo_joints(q_cmd)
+            T_meas = self.robot.flange_pose() @ self._flange_tcp()
+            self._track.append(float(np.linalg.norm(T_meas[:3, 3] - T[:3, 3])))
+        # Let the servo settle on the last target.
+        for _ in range(100):
+            self.robot.servo_joints(prev)
+        err = self.ik.tcp_pose()[:3, 3] - T_goal[:3, 3]
+        if np.linalg.norm(err) > 0.005:
+            raise ControllerError(
+                f"could not reach the target (IK residual {np.linalg.norm(err) * 1e3:.1f} mm)"
+            )
+
+    def _flange_tcp(self) -> np.ndarray:
+        if not hasattr(self, "_T_ft"):
+            import mujoco
+
+            from evgrasp.envs.cameras import site_pose_world
+
+            m = self.ik.model
+            d = mujoco.MjData(m)
+            mujoco.mj_kinematics(m, d)
+            self._T_ft = np.linalg.inv(site_pose_world(m, d, "flange")) @ site_pose_world(
+                m, d, "tcp"
+            )
+        return self._T_ft
+
+    def _retreat(self, result: PolicyResult) -> None:
+        try:
+            T = self.robot.flange_pose() @ self._flange_tcp()
+            T[2, 3] = max(T[2, 3], 0.25)
+            self._move_tcp(T, self.c.speed)
+        except ControllerError as exc:
+            result.log.append(f"retreat lift skipped: {exc}")
+        try:
+            self.robot.move_joints(self.safe_q)
+        except ControllerError as exc:
+            result.log.append(f"retreat failed: {exc}")
+            self.robot.stop()
+
+    # -- phases -----------------------------------------------------------------------
+    def _observe(self) -> CubePose | None:
+        for k, q in enumerate(self.observe_q):
+            self.robot.move_joints(q)
+            counts = self.events.accumulate(self.c.window_s)
+            depth = self.depth.depth() if self.depth is not None else None
+            det, pose = self.perception.locate(
+                counts, self.c.window_s, depth, self.robot.flange_pose()
+            )
+            self.last_counts, self.last_detection = counts, det
+            if pose is not None:
+                return pose
+            self._log.append(f"observation {k + 1}: {det.reason}")
+        return None
+
+    def _grasp(self, cube: CubePose) -> None:
+        R = top_down(cube.yaw)
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = cube.position + [0, 0, self.c.pregrasp_height]
+        self.phase = "pregrasp"
+        self.robot.gripper(0)
+        self._move_tcp(T, self.c.speed)
+        self.phase = "descend"
+        T[:3, 3] = cube.position
+        self._move_tcp(T, self.c.slow_speed)
+        self.phase = "close"
+        self.robot.gripper(self.c.close_command)
+        if not self.robot.gripper_holding():
+            raise ControllerError("gripper closed on nothing")
+        self.phase = "lift"
+        T[:3, 3] = cube.position + [0, 0, self.c.lift_height]
+        self._move_tcp(T, self.c.slow_speed)
+        self.phase = "verify"
+        self.robot.hold(self.c.verify_hold_s)
+        if not self.robot.gripper_holding():
+            raise ControllerError("cube lost during lift")
+
+    def run(self) -> PolicyResult:
+        """One episode. Returns a :class:`PolicyResult`; never raises."""
+        result = PolicyResult(False, "observe")
+        self._log = result.log
+        self.phase = "observe"
+        for attempt in range(2):
+            result.attempts = attempt + 1
+            try:
+                self.phase = "observe"
+                cube = self._observe()
+                if cube is None:
+                    result.phase, result.reason = (
+                        "detect",
+                        "cube not found from any observation pose",
+                    )
+                    break
+                result.cube = cube
+                self._grasp(cube)
+                result.success, result.phase, result.reason = True, "done", ""
+                break
+            except ControllerError as exc:
+                result.phase, result.reason = self.phase, str(exc)
+                result.log.append(f"attempt {attempt + 1} failed in {self.phase}: {exc}")
+                self.robot.gripper(0)
+                self._retreat(result)
+            except Exception as exc:
+                result.phase, result.reason = self.phase, f"{type(exc).__name__}: {exc}"
+                self.robot.stop()
+                break
+        if self._track:
+            result.tracking_rms_mm = float(np.sqrt(np.mean(np.square(self._track))) * 1e3)
+        result.max_joint_step_rad = self._max_step
+        if result.success:
+            return result
+        self._retreat(result)
+        return result

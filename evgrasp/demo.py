@@ -1,0 +1,207 @@
+"""``evgrasp demo``: randomized grasp episodes with the scripted policy, in MuJoCo.
+
+Per episode: a randomized scene (as in ``evgrasp detect``), the MuJoCo robot / event / depth
+implementations of the policy interfaces, the mink IK controller, and the scripted policy.
+Success = the cube is lifted >= 0.1 m above the sponge and held for 1 s. ``--oracle`` gives the
+policy the true cube pose (debugging only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import cv2
+import mujoco
+import numpy as np
+
+from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
+from evgrasp.controllers.ik_controller import IKController
+from evgrasp.controllers.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
+from evgrasp.detect_job import annotate, observation_pose
+from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
+from evgrasp.envs.randomization import sample_scene
+from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.envs.scene import HOME_Q, SPONGE_SIZE, SceneOptions, build_scene, reset_home
+from evgrasp.io_utils import log
+from evgrasp.perception.cube_detection import CubePose
+from evgrasp.perception.cube_perception import CameraModel, CubePerception
+from evgrasp.perception.events import EventEmulator
+from evgrasp.progress import Progress
+
+
+class OraclePerception:
+    """The true cube pose (``--oracle``)."""
+
+    def __init__(self, data: mujoco.MjData) -> None:
+        self.data = data
+
+    def locate(self, counts, window_s, depth, T_base_flange):
+        from evgrasp.detect_job import true_yaw
+        from evgrasp.perception.cube_detection import CubeDetection
+
+        pos = self.data.body("cube").xpos.copy()
+        return CubeDetection(True, "oracle"), CubePose(pos, true_yaw(self.data), 1.0)
+
+
+class Recorder:
+    """External view with the latest event frame as an inset, every ``every`` physics steps."""
+
+    def __init__(self, model: mujoco.MjModel, every: int = 20) -> None:
+        self.r = mujoco.Renderer(model, 480, 640)
+        self.cam = mujoco.MjvCamera()
+        self.cam.lookat[:] = [0.0, 0.45, 0.15]
+        self.cam.distance, self.cam.azimuth, self.cam.elevation = 1.3, 140.0, -25.0
+        self.every, self.n, self.frames = every, 0, []
+        self.inset: np.ndarray | None = None
+
+    def __call__(self, model, data) -> None:
+        self.n += 1
+        if self.n % self.every:
+            return
+        self.r.update_scene(data, self.cam)
+        img = self.r.render().copy()
+        if self.inset is not None:
+            small = cv2.resize(self.inset, (213, 160))
+            img[8 : 8 + 160, 640 - 221 : 640 - 8] = small
+        self.frames.append(img)
+
+    def close(self) -> None:
+        self.r.close()
+
+
+def _collision_counter(model: mujoco.MjModel):
+    env = {model.geom("table_top").id, model.geom("sponge").id}
+    robot_root = model.body("base").id
+    allowed = {model.geom(n).id for n in ("left_pad", "right_pad")}
+    robot_geoms = {g for g in range(model.ngeom)
+                   if model.body_rootid[model.geom_bodyid[g]] == model.body_rootid[robot_root]
+                   and model.geom_bodyid[g] != 0}  # fmt: skip
+    state = {"count": 0}
+
+    def check(m, d) -> None:
+        for c in d.contact[: d.ncon]:
+            a, b = c.geom1, c.geom2
+            if (a in env and b in robot_geoms and b not in allowed) or (
+                b in env and a in robot_geoms and a not in allowed
+            ):
+                state["count"] += 1
+                return
+
+    return check, state
+
+
+def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
+                record: bool = False, options: SceneOptions | None = None) -> dict:  # fmt: skip
+    rng = np.random.default_rng(seed)
+    opts = options or sample_scene(rng, SceneOptions())
+    model = build_scene(opts)
+    data = mujoco.MjData(model)
+    reset_home(model, data)
+    check, collisions = _collision_counter(model)
+    recorder = Recorder(model) if record else None
+
+    def on_step(m, d):
+        check(m, d)
+        if recorder is not None:
+            recorder(m, d)
+
+    robot = MujocoRobot(model, data, on_step=on_step)
+    renderer = SceneRenderer(model)
+    em = EventEmulator(seed=int(rng.integers(2**31)))
+    events = MujocoEventSource(robot, em, renderer)
+    depth = MujocoDepthSource(robot, renderer, rng)
+    p = em.preset
+    ev_cam = CameraModel(
+        p.K, p.dist_coeffs, camera_to_flange(model, "event_camera"), (p.height, p.width)
+    )
+    di = camera_intrinsics(model, "depth_camera")
+    dp_cam = CameraModel(
+        di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
+    )
+    perception = (
+        OraclePerception(data)
+        if oracle
+        else CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
+    )
+    observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+    policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
+                         PolicyConfig(window_s=window))  # fmt: skip
+    t0_wall, t0_sim = time.perf_counter(), data.time
+    result = policy.run()
+    wall, sim = time.perf_counter() - t0_wall, data.time - t0_sim
+    cube_z = float(data.body("cube").xpos[2]) if opts.include_cube else 0.0
+    lifted = cube_z - opts.cube_size / 2 - SPONGE_SIZE[2]
+    success = bool(result.success and lifted >= 0.1)
+    out = {"seed": seed, "success": success, "phase": result.phase, "reason": result.reason or
+           ("" if success else f"cube only {lifted * 1e3:.0f} mm above the sponge"),
+           "sim_seconds": sim, "wall_seconds": wall, "collisions": collisions["count"],
+           "tracking_rms_mm": result.tracking_rms_mm,
+           "max_joint_step_rad": result.max_joint_step_rad,
+           "attempts": result.attempts}  # fmt: skip
+    if recorder is not None:
+        if getattr(policy, "last_counts", None) is not None:
+            recorder.inset = annotate(policy.last_counts, policy.last_detection)
+        out["_frames"] = recorder.frames
+        recorder.close()
+    renderer.close()
+    return out
+
+
+def write_video(path: str, frames: list[np.ndarray], fps: int = 25) -> None:
+    from evgrasp.io_utils import atomic_path
+
+    if not frames:
+        return
+    h, w = frames[0].shape[:2]
+    with atomic_path(path, ".mp4") as tmp:
+        vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        if not vw.isOpened():
+            raise OSError(f"cannot open a video writer for {path}")
+        for f in frames:
+            vw.write(f[..., ::-1])
+        vw.release()
+
+
+def cmd_demo(args: argparse.Namespace) -> dict:
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    ik = IKController()
+    results, frames = [], []
+    t0 = time.perf_counter()
+    with Progress(args.episodes, "demo", enabled=not args.quiet) as bar:
+        for k in range(args.episodes):
+            r = run_episode(args.seed + k, args.oracle, args.accumulate, ik,
+                            record=bool(args.video) and k < args.video_episodes)  # fmt: skip
+            frames += r.pop("_frames", [])
+            results.append(r)
+            bar.update(1)
+    if args.video:
+        write_video(args.video, frames)
+    succ = sum(r["success"] for r in results)
+    out = {
+        "episodes": len(results),
+        "successes": succ,
+        "success_rate": succ / len(results),
+        "failures": [
+            {"seed": r["seed"], "phase": r["phase"], "reason": r["reason"]}
+            for r in results
+            if not r["success"]
+        ],
+        "sim_seconds": float(sum(r["sim_seconds"] for r in results)),
+        "wall_seconds": float(time.perf_counter() - t0),
+        "collisions": int(sum(r["collisions"] for r in results)),
+        "tracking_rms_mm": float(np.mean([r["tracking_rms_mm"] for r in results])),
+        "max_joint_step_rad": float(max(r["max_joint_step_rad"] for r in results)),
+        "ik_solve_ms_median": float(np.median(ik.solve_times) * 1e3) if ik.solve_times else None,
+        "oracle": bool(args.oracle),
+    }
+    if args.video:
+        out["video"] = args.video
+    if not args.json:
+        print(f"{succ}/{len(results)} grasps succeeded; {out['collisions']} collisions; "
+              f"sim {out['sim_seconds']:.0f} s in {out['wall_seconds']:.0f} s wall")  # fmt: skip
+        for f in out["failures"]:
+            print(f"  seed {f['seed']}: {f['phase']}: {f['reason']}")
+    log(f"demo: {out['sim_seconds'] / max(out['wall_seconds'], 1e-9):.1f}x real time")
+    return out
