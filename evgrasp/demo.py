@@ -92,7 +92,10 @@ def _collision_counter(model: mujoco.MjModel):
 
 
 def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
-                record: bool = False, options: SceneOptions | None = None) -> dict:  # fmt: skip
+                record: bool = False, options: SceneOptions | None = None,
+                perception_factory=None) -> dict:  # fmt: skip
+    """One randomized episode; ``perception_factory(model, data, options)`` may replace the
+    perception (tests inject failures this way)."""
     rng = np.random.default_rng(seed)
     opts = options or sample_scene(rng, SceneOptions())
     model = build_scene(opts)
@@ -119,11 +122,12 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     dp_cam = CameraModel(
         di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
     )
-    perception = (
-        OraclePerception(data)
-        if oracle
-        else CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
-    )
+    if perception_factory is not None:
+        perception = perception_factory(model, data, opts)
+    elif oracle:
+        perception = OraclePerception(data)
+    else:
+        perception = CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
     observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
     policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
                          PolicyConfig(window_s=window))  # fmt: skip
@@ -138,7 +142,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
            "sim_seconds": sim, "wall_seconds": wall, "collisions": collisions["count"],
            "tracking_rms_mm": result.tracking_rms_mm,
            "max_joint_step_rad": result.max_joint_step_rad,
-           "attempts": result.attempts}  # fmt: skip
+           "attempts": result.attempts, "final_q": robot.joint_positions().tolist()}  # fmt: skip
     if recorder is not None:
         if getattr(policy, "last_counts", None) is not None:
             recorder.inset = annotate(policy.last_counts, policy.last_detection)
