@@ -243,3 +243,31 @@ def reset_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """Reset ``data`` to the ``home`` keyframe and run forward kinematics."""
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
     mujoco.mj_forward(model, data)
+
+
+def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -> None:
+    """Randomize a compiled scene in place (no recompile): cube pose, sponge shade and lights.
+
+    ``model`` must contain a cube of ``o.cube_size``; other geometry options need
+    :func:`build_scene`. Resets ``data`` to the ``home`` keyframe first.
+    """
+    o.validate()
+    if not o.include_cube:
+        raise SceneError("apply_options needs a scene with a cube; use build_scene otherwise")
+    half = float(model.geom("cube").size[0])
+    if abs(2 * half - o.cube_size) > 1e-9:
+        raise SceneError(f"cube_size={o.cube_size} differs from the compiled cube ({2 * half})")
+    reset_home(model, data)
+    sponge = model.body("sponge").pos
+    adr = model.joint("cube_joint").qposadr[0]
+    data.qpos[adr : adr + 3] = [sponge[0] + o.cube_xy[0], sponge[1] + o.cube_xy[1],
+                                sponge[2] + SPONGE_SIZE[2] / 2 + half]  # fmt: skip
+    data.qpos[adr + 3 : adr + 7] = [math.cos(o.cube_yaw / 2), 0.0, 0.0, math.sin(o.cube_yaw / 2)]
+    model.geom_rgba[model.geom("sponge").id] = [o.sponge_shade] * 3 + [1.0]
+    model.geom_rgba[model.geom("cube").id, 3] = o.cube_alpha
+    key, fill = model.light("key_light").id, model.light("fill_light").id
+    model.light_diffuse[key] = [o.light_intensity] * 3
+    d = np.asarray(o.light_direction, dtype=float)
+    model.light_dir[key] = d / np.linalg.norm(d)
+    model.light_diffuse[fill] = [o.fill_intensity] * 3
+    mujoco.mj_forward(model, data)

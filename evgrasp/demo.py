@@ -71,36 +71,55 @@ class Recorder:
 
 
 def _collision_counter(model: mujoco.MjModel):
-    env = {model.geom("table_top").id, model.geom("sponge").id}
-    robot_root = model.body("base").id
-    allowed = {model.geom(n).id for n in ("left_pad", "right_pad")}
-    robot_geoms = {g for g in range(model.ngeom)
-                   if model.body_rootid[model.geom_bodyid[g]] == model.body_rootid[robot_root]
-                   and model.geom_bodyid[g] != 0}  # fmt: skip
+    """Counts physics steps with a robot geom (pads excepted) touching the table or sponge."""
+    env = np.zeros(model.ngeom, bool)
+    env[[model.geom("table_top").id, model.geom("sponge").id]] = True
+    root = model.body_rootid[model.body("base").id]
+    robot = model.body_rootid[model.geom_bodyid] == root
+    robot[[model.geom(n).id for n in ("left_pad", "right_pad")]] = False
     state = {"count": 0}
 
     def check(m, d) -> None:
-        for c in d.contact[: d.ncon]:
-            a, b = c.geom1, c.geom2
-            if (a in env and b in robot_geoms and b not in allowed) or (
-                b in env and a in robot_geoms and a not in allowed
-            ):
-                state["count"] += 1
-                return
+        if d.ncon == 0:
+            return
+        g = d.contact.geom[: d.ncon]
+        hit = (env[g[:, 0]] & robot[g[:, 1]]) | (env[g[:, 1]] & robot[g[:, 0]])
+        if hit.any():
+            state["count"] += 1
 
     return check, state
 
 
+class World:
+    """One compiled scene and its renderers, reused across episodes (randomized in place)."""
+
+    def __init__(self, options: SceneOptions | None = None) -> None:
+        self.model = build_scene(options or SceneOptions())
+        self.renderer = SceneRenderer(self.model)
+        self.observe: list[np.ndarray] | None = None
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
 def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
                 record: bool = False, options: SceneOptions | None = None,
-                perception_factory=None) -> dict:  # fmt: skip
+                perception_factory=None, world: World | None = None) -> dict:  # fmt: skip
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
-    perception (tests inject failures this way)."""
+    perception (tests inject failures this way). With a ``world`` the scene is randomized in
+    place instead of being rebuilt."""
+    from evgrasp.envs.scene import apply_options
+
     rng = np.random.default_rng(seed)
     opts = options or sample_scene(rng, SceneOptions())
-    model = build_scene(opts)
+    own = world is None
+    world = world or World(opts)
+    model = world.model
     data = mujoco.MjData(model)
-    reset_home(model, data)
+    if own:
+        reset_home(model, data)
+    else:
+        apply_options(model, data, opts)
     check, collisions = _collision_counter(model)
     recorder = Recorder(model) if record else None
 
@@ -110,7 +129,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
             recorder(m, d)
 
     robot = MujocoRobot(model, data, on_step=on_step)
-    renderer = SceneRenderer(model)
+    renderer = world.renderer
     em = EventEmulator(seed=int(rng.integers(2**31)))
     events = MujocoEventSource(robot, em, renderer)
     depth = MujocoDepthSource(robot, renderer, rng)
@@ -128,7 +147,9 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
         perception = OraclePerception(data)
     else:
         perception = CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
-    observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+    if world.observe is None:
+        world.observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+    observe = world.observe
     policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
                          PolicyConfig(window_s=window))  # fmt: skip
     t0_wall, t0_sim = time.perf_counter(), data.time
@@ -148,7 +169,8 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
             recorder.inset = annotate(policy.last_counts, policy.last_detection)
         out["_frames"] = recorder.frames
         recorder.close()
-    renderer.close()
+    if own:
+        world.close()
     return out
 
 
@@ -171,15 +193,17 @@ def cmd_demo(args: argparse.Namespace) -> dict:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     ik = IKController()
+    world = World()
     results, frames = [], []
     t0 = time.perf_counter()
     with Progress(args.episodes, "demo", enabled=not args.quiet) as bar:
         for k in range(args.episodes):
-            r = run_episode(args.seed + k, args.oracle, args.accumulate, ik,
+            r = run_episode(args.seed + k, args.oracle, args.accumulate, ik, world=world,
                             record=bool(args.video) and k < args.video_episodes)  # fmt: skip
             frames += r.pop("_frames", [])
             results.append(r)
             bar.update(1)
+    world.close()
     if args.video:
         write_video(args.video, frames)
     succ = sum(r["success"] for r in results)
