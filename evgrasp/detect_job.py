@@ -165,7 +165,7 @@ def _stats(values: list[float]) -> dict:
 
 def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
             calib: str | None = None, save_images: Path | None = None,
-            quiet: bool = False) -> dict:  # fmt: skip
+            quiet: bool = False, save_failures_only: bool = False) -> dict:  # fmt: skip
     """Randomized trials with a cube, plus ``empty_trials`` scenes without one."""
     from evgrasp.perception.calibration_io import read_opencv_yaml
 
@@ -208,7 +208,8 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
                     failures.append({"trial": k, "reason": det.reason})
             elif det.found:
                 false_pos += 1
-            if save_images is not None:
+            failed = (with_cube and pose is None) or (not with_cube and det.found)
+            if save_images is not None and (failed or not save_failures_only):
                 text = (f"err {pos_err[-1]:.1f} mm {yaw_err[-1]:.2f} deg" if with_cube and pose
                         else "")  # fmt: skip
                 write_png(save_images / f"trial_{k:03d}.png", annotate(obs.counts, det, text))

@@ -101,18 +101,22 @@ def sample_static(
         pols.append(first_pol)
     last = first[act].copy()
 
+    inv_r32 = inv_r.astype(np.float32)
+    leak_cap32 = leak_cap.astype(np.float32)
     live = np.arange(len(act))
     while live.size:
         pix = act[live]
         start_t = last[live]
         k = np.ceil((t1 - start_t) / mean_interval[pix] * 1.25 + 2).astype(np.int64)
         starts = np.cumsum(k) - k
+        # Intervals in float32 (1e-7 relative is far below 1 us); times accumulate in float64.
         e = rng.standard_exponential(int(k.sum()), dtype=np.float32)
-        wait_noise = np.repeat(inv_r[pix], k) * e
-        wait_noise += R
-        cap = np.repeat(leak_cap[pix], k)
+        wait_noise = np.repeat(inv_r32[pix], k)
+        wait_noise *= e
+        wait_noise += np.float32(R)
+        cap = np.repeat(leak_cap32[pix], k)
         is_noise = wait_noise < cap
-        step = np.where(is_noise, wait_noise, cap)
+        step = np.where(is_noise, wait_noise, cap).astype(np.float64)
         # One cumsum for all segments: each segment's first step also jumps from the previous
         # segment's end to this segment's start time.
         seg_total = np.add.reduceat(step, starts)
