@@ -7,8 +7,8 @@ faces), so in a static accumulation it is an event-poor hole in a dense event fi
 1. Rate image = counts / window; Algorithm 1's chapter-5 variant: Gaussian blur 15x15, closing
    15x15, erosion 5x5.
 2. Otsu threshold splits dense (sponge) from sparse; the sponge is the largest dense region, and
-   candidate cubes are sparse regions fully enclosed by it (holes), so the table or the image
-   border never count.
+   candidate cubes are sparse regions inside its bounding rotated rectangle (so a cube on the
+   sponge's edge or corner counts, the table never does).
 3. The candidate must have the area the known cube would have at the measured depth (0.4-2.2x)
    and be rectangular (area / minAreaRect area >= 0.7); ``cv2.HoughLinesP`` on its edges gives the
    dominant edge direction (modulo 90 deg), cross-checked with ``minAreaRect``.
@@ -90,12 +90,12 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
         return CubeDetection(False, "no dense (sponge-like) region")
     sponge_label = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     sponge = (labels == sponge_label).astype(np.uint8)
-    # Candidates: sparse pixels inside the sponge's convex hull (a cube near the sponge's edge
-    # still counts, the table around the sponge never does).
+    # Candidates: sparse pixels inside the sponge's bounding rotated rectangle (the sponge is a
+    # rectangle; a cube on its edge or corner still counts, the table around it never does).
     filled = np.zeros_like(sponge)
     contours, _ = cv2.findContours(sponge, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    hull = cv2.convexHull(np.vstack(contours))
-    cv2.fillConvexPoly(filled, hull, 1)
+    box = cv2.boxPoints(cv2.minAreaRect(np.vstack(contours)))
+    cv2.fillConvexPoly(filled, np.round(box).astype(np.int32), 1)
     filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
     holes = (filled > 0) & (sponge == 0)
     hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
