@@ -170,7 +170,7 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
     from evgrasp.perception.calibration_io import read_opencv_yaml
 
     rng = np.random.default_rng(seed)
-    pos_err, yaw_err, failures, times = [], [], [], []
+    pos_err, yaw_err, failures, times, per_trial = [], [], [], [], []
     detected = false_pos = 0
     intr_override = read_opencv_yaml(calib)[0] if calib else None
     with Progress(trials + empty_trials, "detect", enabled=not quiet) as bar:
@@ -204,6 +204,8 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
                     truth = data.body("cube").xpos
                     pos_err.append(float(np.linalg.norm(pose.position - truth) * 1e3))
                     yaw_err.append(yaw_error_deg(pose.yaw, true_yaw(data)))
+                    per_trial.append({"trial": k, "error_xyz_mm": ((pose.position - truth) * 1e3).tolist(),
+                                      "yaw_error_deg": yaw_err[-1], "iou": pose.iou})  # fmt: skip
                 else:
                     failures.append({"trial": k, "reason": det.reason})
             elif det.found:
@@ -226,6 +228,7 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
         "failures": failures,
         "seconds_per_detection": _stats(times),
         "intrinsics": "calibrated" if calib else "ground_truth",
+        "per_trial": per_trial,
     }
 
 
