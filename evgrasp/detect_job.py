@@ -204,8 +204,9 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
                     truth = data.body("cube").xpos
                     pos_err.append(float(np.linalg.norm(pose.position - truth) * 1e3))
                     yaw_err.append(yaw_error_deg(pose.yaw, true_yaw(data)))
-                    per_trial.append({"trial": k, "error_xyz_mm": ((pose.position - truth) * 1e3).tolist(),
-                                      "yaw_error_deg": yaw_err[-1], "iou": pose.iou})  # fmt: skip
+                    err = ((pose.position - truth) * 1e3).tolist()
+                    per_trial.append({"trial": k, "error_xyz_mm": err, "yaw_error_deg": yaw_err[-1],
+                                      "iou": float(pose.iou)})  # fmt: skip
                 else:
                     failures.append({"trial": k, "reason": det.reason})
             elif det.found:
