@@ -191,31 +191,10 @@ class EventEmulator:
         """
         duration = _check_duration(duration)
         t_end = self.t + duration
-        lam = self.photocurrent(image).ravel()
-        if self._level is None:
-            self.reset(image, self.t)
-        else:
-            settle = self._settle_time(lam)
-            if settle > 0 and np.max(np.abs(np.log(lam) - self._level)) > 1e-3:
-                settle = min(settle, duration)
-                ev = self._signal(lam, self.t + settle)
-                if len(ev):
-                    yield ev
-                # Snap to the settled level; the remaining error is below exp(-5).
-                target = np.log(lam)
-                self._diff += target - self._level
-                self._level = target
-        self._lam = lam
-        r_on, r_off = self._rates(lam)
-        total_rate = float(np.sum(r_on + r_off + self._leak))
-        chunk = max(1e-3, max_chunk_events / max(total_rate, 1e-9))
-        while self.t < t_end - 1e-12:
-            t1 = min(self.t + chunk, t_end)
-            out = sample_static(
-                r_on, r_off, self._leak, self._theta_on, self.preset.pixel.refractory,
-                self._diff, self._t_last, self.t, t1, self.rng,
-            )  # fmt: skip
-            self.t = t1
+        settle_events, r_on, r_off = self._enter_static(image, duration)
+        if len(settle_events):
+            yield settle_events
+        for out in self._static_chunks(r_on, r_off, t_end, max_chunk_events, counts_only=False):
             yield self._to_events(out.t, out.index, out.on)
 
     def accumulate_static(self, image: np.ndarray, duration: float) -> np.ndarray:
@@ -226,28 +205,41 @@ class EventEmulator:
         duration = _check_duration(duration)
         t_end = self.t + duration
         counts = np.zeros((2, self.shape[0] * self.shape[1]), dtype=np.int64)
+        settle_events, r_on, r_off = self._enter_static(image, duration)
+        _add_counts(counts, settle_events, self.shape[1])
+        for out in self._static_chunks(r_on, r_off, t_end, 4 * MAX_CHUNK_EVENTS, counts_only=True):
+            counts += out.counts
+        return counts.reshape(2, *self.shape).astype(np.int32)
+
+    def _enter_static(self, image: np.ndarray, duration: float):
+        """Switch to a static ``image``: settle the photoreceptor through the signal path if
+        the scene changed, then snap to the settled level (remaining error below exp(-5)).
+        Returns (settling events, r_on, r_off)."""
         lam = self.photocurrent(image).ravel()
+        events = np.zeros(0, dtype=EVENT_DTYPE)
         if self._level is None:
             self.reset(image, self.t)
         elif np.max(np.abs(np.log(lam) - self._level)) > 1e-3:
-            ev = self._signal(lam, self.t + min(self._settle_time(lam), duration))
-            _add_counts(counts, ev, self.shape[1])
+            events = self._signal(lam, self.t + min(self._settle_time(lam), duration))
             target = np.log(lam)
             self._diff += target - self._level
             self._level = target
         self._lam = lam
         r_on, r_off = self._rates(lam)
+        return events, r_on, r_off
+
+    def _static_chunks(self, r_on, r_off, t_end: float, max_events: int, counts_only: bool):
+        """Sample [now, t_end) in chunks of about ``max_events`` events (bounded memory)."""
         total_rate = float(np.sum(r_on + r_off + self._leak))
-        chunk = max(1e-3, 4 * MAX_CHUNK_EVENTS / max(total_rate, 1e-9))
+        chunk = max(1e-3, max_events / max(total_rate, 1e-9))
         while self.t < t_end - 1e-12:
             t1 = min(self.t + chunk, t_end)
             out = sample_static(
                 r_on, r_off, self._leak, self._theta_on, self.preset.pixel.refractory,
-                self._diff, self._t_last, self.t, t1, self.rng, counts_only=True,
+                self._diff, self._t_last, self.t, t1, self.rng, counts_only=counts_only,
             )  # fmt: skip
-            counts += out.counts
             self.t = t1
-        return counts.reshape(2, *self.shape).astype(np.int32)
+            yield out
 
     def _settle_time(self, lam: np.ndarray) -> float:
         f = photoreceptor_bandwidth(np.min(lam), self.preset.pixel)
