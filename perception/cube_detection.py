@@ -7,8 +7,8 @@ faces), so in a static accumulation it is an event-poor hole in a dense event fi
 1. Rate image = counts / window; Algorithm 1's chapter-5 variant: Gaussian blur 15x15, closing
    15x15, erosion 5x5.
 2. Otsu threshold splits dense (sponge) from sparse; the sponge is the largest dense region, and
-   candidate cubes are sparse regions inside its bounding rotated rectangle (so a cube on the
-   sponge's edge or corner counts, the table never does).
+   candidate cubes are sparse regions fully enclosed by it (holes), so the table or the image
+   border never count.
 3. The candidate must have the area the known cube would have at the measured depth (0.4-2.2x)
    and be rectangular (area / minAreaRect area >= 0.7); ``cv2.HoughLinesP`` on its edges gives the
    dominant edge direction (modulo 90 deg), cross-checked with ``minAreaRect``.
@@ -43,10 +43,6 @@ class CubeDetection:
     confidence: float = 0.0
     mask: np.ndarray | None = field(default=None, repr=False)
     area_px: float = 0.0
-    support: np.ndarray | None = field(default=None, repr=False)
-    """Where the supporting sponge is (the hole is only observable there), (H, W) bool."""
-    support_box: np.ndarray | None = None
-    """Corners of the sponge's rotated rectangle in the image [px], (4, 2)."""
 
 
 @dataclass
@@ -94,12 +90,12 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
         return CubeDetection(False, "no dense (sponge-like) region")
     sponge_label = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     sponge = (labels == sponge_label).astype(np.uint8)
-    # Candidates: sparse pixels inside the sponge's bounding rotated rectangle (the sponge is a
-    # rectangle; a cube on its edge or corner still counts, the table around it never does).
+    # Candidates: sparse pixels inside the sponge's convex hull (a cube near the sponge's edge
+    # still counts, the table around the sponge never does).
     filled = np.zeros_like(sponge)
     contours, _ = cv2.findContours(sponge, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    box = cv2.boxPoints(cv2.minAreaRect(np.vstack(contours))).astype(np.float64)
-    cv2.fillConvexPoly(filled, np.round(box).astype(np.int32), 1)
+    hull = cv2.convexHull(np.vstack(contours))
+    cv2.fillConvexPoly(filled, hull, 1)
     filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
     holes = (filled > 0) & (sponge == 0)
     hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
@@ -132,12 +128,11 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     if best is None:
         return CubeDetection(False, "no cube-sized event-free hole inside the sponge")
     score, mask, rect, area = best
-    mask = _fine_mask(c / window_s, mask, filled) & (filled > 0)
-    angle = _hough_angle(mask.astype(np.uint8), rect[2])
+    mask = _fine_mask(c / window_s, mask, filled)
+    angle = _hough_angle(mask, rect[2])
     corners = cv2.boxPoints(rect)
     return CubeDetection(True, "", corners, (float(rect[0][0]), float(rect[0][1])), angle,
-                         float(np.clip(score, 0, 1)), mask.astype(bool), area,
-                         filled > 0, box)  # fmt: skip
+                         float(np.clip(score, 0, 1)), mask.astype(bool), area)  # fmt: skip
 
 
 def _fine_mask(rate: np.ndarray, coarse: np.ndarray, inside: np.ndarray) -> np.ndarray:
@@ -224,32 +219,13 @@ def localise(det: CubeDetection, z_bottom: float, size: float, K: np.ndarray, di
     y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad, shape[0])
     x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad, shape[1])
     tgt = target[y0:y1, x0:x1]
-    # Compare only where the sponge is: beyond its edge the cube's silhouette meets the table,
-    # which is event-poor too.
-    support = det.support[y0:y1, x0:x1] if det.support is not None else np.ones_like(tgt)
-    # The cube rests ON the sponge: its footprint must lie inside the sponge's outline, which
-    # (back-projected onto the support plane) fixes the position where the sponge edge hides
-    # part of the silhouette.
-    outline = None
-    if det.support_box is not None:
-        und = cv2.undistortPoints(det.support_box.reshape(-1, 1, 2), K, dist).reshape(-1, 2)
-        rays = np.hstack([und, np.ones((4, 1))]) @ T[:3, :3].T
-        pts = T[:3, 3] + ((z_bottom - T[2, 3]) / rays[:, 2])[:, None] * rays
-        outline = pts[:, :2].astype(np.float32).reshape(-1, 1, 2)
 
     def iou(p):
         m = silhouette_mask(np.array([p[0], p[1], z]), p[2], size, K, dist, T, shape)[y0:y1, x0:x1]
-        m = m.astype(bool) & support
+        m = m.astype(bool)
         inter = np.count_nonzero(m & tgt)
         union = np.count_nonzero(m | tgt)
-        value = inter / union if union else 0.0
-        if outline is not None:
-            foot = cube_vertices(np.array([p[0], p[1], z]), p[2], size)[::2, :2]
-            for v in foot:
-                d = cv2.pointPolygonTest(outline, (float(v[0]), float(v[1])), True)
-                if d < 0:
-                    value -= 20.0 * (-d)  # 2 % IoU per mm outside the sponge
-        return value
+        return inter / union if union else 0.0
 
     best = np.array([xy[0], xy[1], yaw % (math.pi / 2)])
     best_val = iou(best)
