@@ -98,36 +98,16 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     cv2.fillConvexPoly(filled, hull, 1)
     filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
     holes = (filled > 0) & (sponge == 0)
-    best = _best_hole(holes, rate, expected_area_px, 0.4, 2.2, 0.3, sponge, 0.0)
-    if best is None:
-        # A cube on a sponge corner cuts the corner off the dense region, so the hull cuts the
-        # cube. Fallback, stricter: candidates inside the sponge's bounding rotated rectangle,
-        # mostly surrounded by sponge, with a tight area and contrast.
-        filled = np.zeros_like(sponge)
-        box = cv2.boxPoints(cv2.minAreaRect(np.vstack(contours)))
-        cv2.fillConvexPoly(filled, np.round(box).astype(np.int32), 1)
-        filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
-        holes = (filled > 0) & (sponge == 0)
-        best = _best_hole(holes, rate, expected_area_px, 0.6, 1.6, 0.5, sponge, 0.4)
-    if best is None:
-        return CubeDetection(False, "no cube-sized event-free hole inside the sponge")
-    score, mask, rect, area = best
-    mask = _fine_mask(c / window_s, mask, filled)
-    angle = _hough_angle(mask, rect[2])
-    corners = cv2.boxPoints(rect)
-    return CubeDetection(True, "", corners, (float(rect[0][0]), float(rect[0][1])), angle,
-                         float(np.clip(score, 0, 1)), mask.astype(bool), area)  # fmt: skip
-
-
-def _best_hole(holes, rate, expected, lo, hi, min_contrast, sponge, min_contact):
-    """Best cube-like component of ``holes``: (score, mask, rect, area) or None."""
     hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
     best = None
     for k in range(1, hn):
         area = float(hs[k, cv2.CC_STAT_AREA])
         if area < 80:
             continue
-        if expected is not None and not lo * expected <= area <= hi * expected:
+        if (
+            expected_area_px is not None
+            and not 0.4 * expected_area_px <= area <= 2.2 * expected_area_px
+        ):
             continue
         mask = (hl == k).astype(np.uint8)
         cnts, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -136,22 +116,23 @@ def _best_hole(holes, rate, expected, lo, hi, min_contrast, sponge, min_contact)
         fill = area / rect_area if rect_area > 0 else 0.0
         if fill < 0.7:
             continue
-        ring = cv2.dilate(mask, np.ones((9, 9), np.uint8)) - mask
-        if min_contact > 0 and sponge[ring > 0].mean() < min_contact:
-            continue
         inside = rate[mask > 0].mean()
-        outside = (
-            rate[(ring > 0) & (sponge > 0)].mean()
-            if ((ring > 0) & (sponge > 0)).any()
-            else rate.mean()
-        )
+        ring = cv2.dilate(mask, np.ones((9, 9), np.uint8)) - mask
+        outside = rate[ring > 0].mean() if ring.any() else rate.mean()
         contrast = (outside - inside) / max(outside, 1e-9)
-        if contrast < min_contrast:
-            continue
         score = contrast * fill
+        if contrast < 0.3:
+            continue
         if best is None or score > best[0]:
             best = (score, mask, rect, area)
-    return best
+    if best is None:
+        return CubeDetection(False, "no cube-sized event-free hole inside the sponge")
+    score, mask, rect, area = best
+    mask = _fine_mask(c / window_s, mask, filled)
+    angle = _hough_angle(mask, rect[2])
+    corners = cv2.boxPoints(rect)
+    return CubeDetection(True, "", corners, (float(rect[0][0]), float(rect[0][1])), angle,
+                         float(np.clip(score, 0, 1)), mask.astype(bool), area)  # fmt: skip
 
 
 def _fine_mask(rate: np.ndarray, coarse: np.ndarray, inside: np.ndarray) -> np.ndarray:
