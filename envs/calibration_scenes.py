@@ -22,7 +22,7 @@ import numpy as np
 
 from evgrasp.envs.cameras import MJ_TO_CV, camera_intrinsics
 from evgrasp.envs.errors import SceneError
-from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE, _add_event_camera
+from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE, add_event_camera
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class Board:
         return np.array([-sx / 2 + 2 * self.square_size, -sy / 2 + 2 * self.square_size, 0.0])
 
 
-def _board_geom(spec: mujoco.MjSpec, body, board: Board, name: str = "board") -> None:
+def add_board_geom(spec: mujoco.MjSpec, body, board: Board, name: str = "board") -> None:
     img = board.texture()
     tex = spec.add_texture(name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            width=img.shape[1], height=img.shape[0], nchannel=3)  # fmt: skip
@@ -80,9 +80,9 @@ def intrinsic_scene(board: Board) -> mujoco.MjModel:
         "<geom name='wall' type='plane' size='5 5 0.1' pos='0 0 -3' rgba='0.3 0.3 0.3 1'/>"
         "</worldbody></mujoco>"
     )
-    _add_event_camera(spec, spec.body("camera_mount"))
+    add_event_camera(spec, spec.body("camera_mount"))
     body = spec.worldbody.add_body(name="board_body", mocap=True, pos=[0, 0, -1.2])
-    _board_geom(spec, body, board)
+    add_board_geom(spec, body, board)
     return spec.compile()
 
 

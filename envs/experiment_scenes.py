@@ -45,11 +45,11 @@ def _world_spec() -> mujoco.MjSpec:
     opts = SceneOptions()
     spec.light("key_light").diffuse = [opts.light_intensity] * 3
     spec.light("fill_light").diffuse = [opts.fill_intensity] * 3
-    _add_event_camera(spec, mount)
+    add_event_camera(spec, mount)
     return spec
 
 
-def _add_event_camera(spec: mujoco.MjSpec, mount) -> None:
+def add_event_camera(spec: mujoco.MjSpec, mount) -> None:
     gripper = mujoco.MjSpec.from_file(str(asset_path("ur5e", "gripper.xml")))
     cam = gripper.camera("event_camera")
     mount.add_camera(

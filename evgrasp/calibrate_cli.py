@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-
 
 def register(sub) -> None:
     from evgrasp import cli
@@ -24,6 +22,3 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cli._lazy("evgrasp.calibration_job", "cmd_calibrate"))
-
-
-__all__ = ["argparse", "register"]

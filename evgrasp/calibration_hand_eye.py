@@ -18,7 +18,7 @@ import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
-from evgrasp.envs.calibration_scenes import Board, _board_geom, _rotation
+from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom
 from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
@@ -43,7 +43,7 @@ def hand_eye_scene() -> mujoco.MjModel:
     spec = build_spec(SceneOptions(include_cube=False))
     spec.delete(spec.body("sponge"))
     body = spec.worldbody.add_body(name="board_body", pos=BOARD_CENTRE.tolist())
-    _board_geom(spec, body, HAND_EYE_BOARD)
+    add_board_geom(spec, body, HAND_EYE_BOARD)
     return spec.compile()
 
 

@@ -36,7 +36,8 @@ from evgrasp.envs.scene import (
     reset_home,
 )
 from evgrasp.io_utils import log, write_png
-from evgrasp.perception.cube_detection import CubeDetection, detect_cube, localise, silhouette_mask
+from evgrasp.perception.cube_detection import CubeDetection, detect_cube
+from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
 from evgrasp.progress import Progress
 
@@ -90,38 +91,15 @@ def observe(model, data, renderer: SceneRenderer, em: EventEmulator, window: flo
                        camera_pose_world(model, data, "depth_camera"), window)  # fmt: skip
 
 
-def sponge_height_under(
-    obs: Observation, model, xy_guess: np.ndarray, radius: float = 0.02
-) -> float:
-    """Median world z of depth points within ``radius`` of ``xy_guess`` (through the cube)."""
-    intr = camera_intrinsics(model, "depth_camera")
-    z = obs.depth
-    v, u = np.nonzero(z > 0)
-    d = z[v, u]
-    pts_cam = np.stack([(u - intr.cx) / intr.fx * d, (v - intr.cy) / intr.fy * d, d], axis=1)
-    pts = pts_cam @ obs.T_world_depth[:3, :3].T + obs.T_world_depth[:3, 3]
-    near = np.linalg.norm(pts[:, :2] - xy_guess, axis=1) < radius
-    if near.sum() < 20:
-        return float(SPONGE_SIZE[2])
-    return float(np.median(pts[near, 2]))
-
-
 def detect_and_localise(obs: Observation, model, cube_size: float, K, dist):
-    T = obs.T_world_cam
-    sponge = model.body("sponge").pos
-    # Expected silhouette area of a cube on the sponge below the image centre.
-    centre = np.array([T[0, 3], T[1, 3], SPONGE_SIZE[2] + cube_size / 2])
-    shape = obs.counts.shape[-2:]
-    expected = float(silhouette_mask(centre, 0.3, cube_size, K, dist, T, shape).sum())
-    det = detect_cube(obs.counts, obs.window_s, expected_area_px=expected, shape=shape)
-    if not det.found:
-        return det, None
-    pt = cv2.undistortPoints(np.array([[det.centroid_px]], np.float64), K, dist).reshape(2)
-    ray = T[:3, :3] @ np.array([pt[0], pt[1], 1.0])
-    guess = (T[:3, 3] + (SPONGE_SIZE[2] - T[2, 3]) / ray[2] * ray)[:2]
-    del sponge
-    z_bottom = sponge_height_under(obs, model, guess)
-    return det, localise(det, z_bottom, cube_size, K, dist, T)
+    """The policy's perception on one simulated observation (camera poses from the sim)."""
+    intr = camera_intrinsics(model, "depth_camera")
+    # Express both cameras relative to the event camera (the "flange" here is the camera).
+    event = CameraModel(K, dist, np.eye(4), tuple(obs.counts.shape[-2:]))
+    depth = CameraModel(intr.K, np.zeros(5), np.linalg.inv(obs.T_world_cam) @ obs.T_world_depth,
+                        (intr.height, intr.width))  # fmt: skip
+    perception = CubePerception(event, depth, cube_size, SPONGE_SIZE[2])
+    return perception.locate(obs.counts, obs.window_s, obs.depth, obs.T_world_cam)
 
 
 def yaw_error_deg(a: float, b: float) -> float:
