@@ -148,3 +148,17 @@ def test_events_info_on_the_real_sample() -> None:
     info = json.loads(proc.stdout.strip().splitlines()[-1])
     assert (info["count"], info["t_first_us"], info["t_last_us"]) == (539481, 1317888, 1367888)
     assert (info["width"], info["height"]) == (640, 480)
+
+
+def test_written_files_have_normal_permissions(tmp_path) -> None:
+    import os
+
+    from evgrasp.io_utils import atomic_path
+
+    umask = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "x.txt") as tmp:
+            tmp.write_text("ok")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "x.txt").stat().st_mode & 0o777 == 0o644
