@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import mujoco
@@ -74,7 +74,6 @@ class SceneOptions:
     fill_intensity: float = 0.15
     camera_mount: Literal["wrist", "overhead"] = "wrist"
     overhead_height: float = 0.45
-    extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def validate(self) -> None:
         """Raise :class:`SceneError` naming the first out-of-range option."""

@@ -19,7 +19,7 @@ import numpy as np
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
 from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom
-from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
+from evgrasp.envs.cameras import camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
 from evgrasp.perception.board_detection import BoardSpec
@@ -119,8 +119,6 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
         fixed.append((F, T))
     T_fc = hand_eye([p[0] for p in fixed], [p[1] for p in fixed])
     dt_mm, dr_deg = pose_error(T_fc, T_fc_true)
-    # Sanity: board poses predicted through the estimate agree with the true board placement.
-    T_world_cam = camera_pose_world(model, data, "event_camera")
     return {
         "translation_error_mm": dt_mm,
         "rotation_error_deg": dr_deg,
@@ -129,5 +127,4 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
         "detection_rate": {"extra": len(fixed) / max(len(frames), 1)},
         "T_flange_camera": T_fc.tolist(),
         "ground_truth_T_flange_camera": T_fc_true.tolist(),
-        "last_camera_height_m": float(T_world_cam[2, 3]),
     }

@@ -187,9 +187,8 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         try:
             result = calibrate_frames(frames, flat, board, (w, h), None)
         except PerceptionError as exc:
-            from evgrasp.perception.calibration import detect_views as _dv
-
-            missing = [p.name for p, d in zip(paths, _dv(frames, board, "extra"), strict=True)
+            found = detect_views(frames, board, "extra")
+            missing = [p.name for p, d in zip(paths, found, strict=True)
                        if not d.found]  # fmt: skip
             raise PerceptionError(f"{exc}; no board in: {', '.join(missing) or 'none'}") from None
         result["files"] = [str(p) for p in paths]

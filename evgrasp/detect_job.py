@@ -81,16 +81,6 @@ def servo_to(
         mujoco.mj_step(model, data)
 
 
-def observe(model, data, renderer: SceneRenderer, em: EventEmulator, window: float,
-            rng: np.random.Generator) -> Observation:  # fmt: skip
-    rad = renderer.radiance(data)
-    depth = renderer.depth(data, rng)
-    em.reset(rad)
-    counts = em.accumulate_static(rad, window)
-    return Observation(counts, depth, camera_pose_world(model, data, "event_camera"),
-                       camera_pose_world(model, data, "depth_camera"), window)  # fmt: skip
-
-
 def detect_and_localise(obs: Observation, model, cube_size: float, K, dist):
     """The policy's perception on one simulated observation (camera poses from the sim)."""
     intr = camera_intrinsics(model, "depth_camera")

@@ -212,7 +212,7 @@ def localise(det: CubeDetection, z_bottom: float, size: float, K: np.ndarray, di
     xy = (T[:3, 3] + lam * ray)[:2]
     # Yaw: image edge angle mapped to the world via the camera's rotation about its axis.
     cam_yaw = math.atan2(T[1, 0], T[0, 0])
-    yaw = math.radians(det.angle_deg or 0.0) * np.sign(T[2, 2] * -1 or 1) + cam_yaw
+    yaw = math.radians(det.angle_deg or 0.0) + cam_yaw
     target = det.mask.astype(bool)
     ys, xs = np.nonzero(target)
     pad = 20

@@ -86,7 +86,6 @@ class EventEmulator:
         self._maps = distortion_maps(self.preset) if distortion and self._distorted() else None
         self.t = 0.0
         self._level: np.ndarray | None = None
-        self._lam: np.ndarray | None = None
         n = self.preset.width * self.preset.height
         f32 = np.float32
         self._diff = np.zeros(n, dtype=f32)
@@ -155,21 +154,20 @@ class EventEmulator:
         U/leak)``, the renewal process's age), so leak events are spread in phase. Without
         it, every memorised level equals the present level (all pixels just fired).
         """
-        lam = self.photocurrent(image)
-        self._lam = lam.ravel()
-        self._level = np.log(self._lam)
+        lam = self.photocurrent(image).ravel()
+        self._level = np.log(lam)
         self._t_last[:] = -np.inf
         self.t = float(t)
         if steady_state:
-            r_on, r_off = self._rates(self._lam)
+            r_on, r_off = self._rates(lam)
             with np.errstate(divide="ignore"):
                 age = np.minimum(
-                    self.rng.standard_exponential(self._lam.size) / (r_on + r_off),
-                    self.rng.random(self._lam.size) / self._leak,
+                    self.rng.standard_exponential(lam.size) / (r_on + r_off),
+                    self.rng.random(lam.size) / self._leak,
                 )
             self._diff = (self._leak_slope * age).astype(np.float32)
         else:
-            self._diff = np.zeros(self._lam.size, dtype=np.float32)
+            self._diff = np.zeros(lam.size, dtype=np.float32)
 
     def distort(self, image: np.ndarray, nearest: bool = False) -> np.ndarray:
         """Apply the preset's lens distortion to a pinhole image or mask (any dtype), (H, W)."""
@@ -224,7 +222,6 @@ class EventEmulator:
             target = np.log(lam)
             self._diff += target - self._level
             self._level = target
-        self._lam = lam
         r_on, r_off = self._rates(lam)
         return events, r_on, r_off
 
@@ -258,7 +255,6 @@ class EventEmulator:
             self.reset(image, t_end)
             return np.zeros(0, dtype=EVENT_DTYPE)
         ev = self._signal(lam, t_end)
-        self._lam = lam
         return ev
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
