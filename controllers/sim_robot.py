@@ -67,6 +67,29 @@ class MujocoRobot:
         self.commands += 1
         self._step(self._steps)
 
+    def servo_ramp(self, q_goal: np.ndarray, n: int) -> None:
+        """Ramp the joint target linearly to ``q_goal`` [rad] over ``n`` control periods.
+
+        The same as ``n`` :meth:`servo_joints` calls on the interpolated targets, with less
+        Python overhead per period (the Gymnasium environment's inner loop).
+        """
+        q_goal = np.asarray(q_goal, dtype=float)
+        if q_goal.shape != (6,) or not np.all(np.isfinite(q_goal)):
+            raise ControllerError(f"joint target must be 6 finite values, got {q_goal}")
+        q0 = self._q_prev if self._q_prev is not None else q_goal
+        dq = q_goal - q0
+        lead = self._lead * dq / (n * self.control_period_s)
+        targets = q0 + np.outer(np.arange(1, n + 1) / n, dq) + lead
+        ctrl, act, m, d = self.data.ctrl, self._act, self.model, self.data
+        for target in targets:
+            ctrl[act] = target
+            for _ in range(self._steps):
+                mujoco.mj_step(m, d)
+                if self.on_step is not None:
+                    self.on_step(m, d)
+        self._q_prev = q_goal
+        self.commands += n
+
     def move_joints(self, q: np.ndarray, speed: float = 1.0, accel: float = 1.4) -> None:
         q0 = self.data.ctrl[self._act].copy()
         q = np.asarray(q, dtype=float)
@@ -92,6 +115,10 @@ class MujocoRobot:
             ):
                 break
             last = now
+
+    def set_gripper(self, position: float) -> None:
+        """Set the gripper command 0..255 without waiting (one call per control step)."""
+        self.data.ctrl[self._grip] = float(np.clip(position, 0.0, 255.0))
 
     def gripper_holding(self) -> bool:
         travel = self.data.qpos[self._finger]

@@ -101,9 +101,16 @@ class SceneRenderer:
         img = r.render()
         return img.astype(np.float32) * np.float32(1.0 / 255.0)
 
-    def true_depth(self, data: mujoco.MjData, camera: str = "depth_camera") -> np.ndarray:
-        """Noise-free depth along the optical axis in [m], transparent geoms hidden. (H, W)."""
-        r = self._renderer(camera, None)
+    def true_depth(
+        self,
+        data: mujoco.MjData,
+        camera: str = "depth_camera",
+        size: tuple[int, int] | None = None,
+    ) -> np.ndarray:
+        """Noise-free depth along the optical axis in [m], transparent geoms hidden. (H, W).
+
+        ``size`` (H, W) renders a scaled copy of the camera (same field of view)."""
+        r = self._renderer(camera, size)
         r.update_scene(data, camera, scene_option=self._depth_opt)
         r.enable_depth_rendering()
         try:
@@ -117,10 +124,14 @@ class SceneRenderer:
         rng: np.random.Generator,
         camera: str = "depth_camera",
         model: DepthModel | None = None,
+        size: tuple[int, int] | None = None,
     ) -> np.ndarray:
-        """Depth as an active-stereo camera measures it, in [m]; 0 = invalid. Shape (H, W)."""
-        z = self.true_depth(data, camera)
-        return apply_depth_model(z, camera_intrinsics(self.model, camera).fx, rng, model)
+        """Depth as an active-stereo camera measures it, in [m]; 0 = invalid. Shape (H, W).
+
+        ``size`` (H, W) is a scaled copy of the camera (its focal length scales with it)."""
+        z = self.true_depth(data, camera, size)
+        intr = camera_intrinsics(self.model, camera)
+        return apply_depth_model(z, intr.fx * z.shape[1] / intr.width, rng, model)
 
     def close(self) -> None:
         """Release the GL contexts."""
@@ -134,17 +145,43 @@ def apply_depth_model(
 ) -> np.ndarray:
     """Add stereo noise, edge and range invalidation to true depth ``z`` in [m]. Shape (H, W)."""
     m = model or DepthModel()
-    sigma = z.astype(np.float64) ** 2 * (m.subpixel_sigma / (fx * m.baseline))
-    out = z + rng.standard_normal(z.shape) * sigma
-    out = np.round(out / m.quantum) * m.quantum
-    invalid = (z < m.z_min) | (z > m.z_max) | (rng.random(z.shape) < m.dropout)
-    # Depth edges: stereo matching fails where the window straddles a discontinuity.
-    jump_x = np.abs(np.diff(z, axis=1)) > m.edge_jump * np.minimum(z[:, 1:], z[:, :-1])
-    jump_y = np.abs(np.diff(z, axis=0)) > m.edge_jump * np.minimum(z[1:, :], z[:-1, :])
-    edges = np.zeros_like(invalid)
-    edges[:, 1:] |= jump_x
-    edges[:, :-1] |= jump_x
-    edges[1:, :] |= jump_y
-    edges[:-1, :] |= jump_y
-    out[invalid | edges] = 0.0
-    return out.astype(np.float32)
+    return DepthFrame(z, fx, m).measure(rng)
+
+
+class DepthFrame:
+    """The per-view parts of the depth model (noise scale, edge and range invalidity), so
+    that a static view is measured again with fresh noise without recomputing them.
+
+    Args:
+        z: True depth in [m], shape (H, W).
+        fx: Focal length in [px] of the image ``z``.
+        model: Depth model parameters.
+    """
+
+    def __init__(self, z: np.ndarray, fx: float, model: DepthModel | None = None) -> None:
+        m = self.m = model or DepthModel()
+        self.z = z.astype(np.float32)
+        self.sigma = (self.z**2 * np.float32(m.subpixel_sigma / (fx * m.baseline))).astype(
+            np.float32
+        )
+        invalid = (z < m.z_min) | (z > m.z_max)
+        # Depth edges: stereo matching fails where the window straddles a discontinuity.
+        jump_x = np.abs(np.diff(z, axis=1)) > m.edge_jump * np.minimum(z[:, 1:], z[:, :-1])
+        jump_y = np.abs(np.diff(z, axis=0)) > m.edge_jump * np.minimum(z[1:, :], z[:-1, :])
+        invalid[:, 1:] |= jump_x
+        invalid[:, :-1] |= jump_x
+        invalid[1:, :] |= jump_y
+        invalid[:-1, :] |= jump_y
+        self.invalid = invalid
+
+    def measure(self, rng: np.random.Generator) -> np.ndarray:
+        """One noisy measurement in [m], 0 = invalid. Shape (H, W), float32."""
+        m = self.m
+        out = rng.standard_normal(self.z.shape, dtype=np.float32)
+        out *= self.sigma
+        out += self.z
+        out *= np.float32(1.0 / m.quantum)
+        np.round(out, out=out)
+        out *= np.float32(m.quantum)
+        out[self.invalid | (rng.random(self.z.shape, dtype=np.float32) < m.dropout)] = 0.0
+        return out

@@ -194,7 +194,13 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-TARGETS = {"emulator": bench_emulator, "io": bench_io}
+def _bench_env(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_env import bench_env
+
+    return bench_env(args)
+
+
+TARGETS = {"emulator": bench_emulator, "io": bench_io, "env": _bench_env}
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:
@@ -209,6 +215,8 @@ def register(sub) -> None:
     p.add_argument("target", choices=sorted(TARGETS))
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--steps", type=int, default=2000, help="state-mode steps (env)")
+    p.add_argument("--event-steps", type=int, default=50, help="events-mode steps (env)")
     p.add_argument("--skip-memory", action="store_true")
     p.add_argument(
         "--run60-sensor-lux", type=float, default=0.2, help="uniform field of the 60 s run"

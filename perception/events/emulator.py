@@ -105,6 +105,16 @@ class EventEmulator:
         self._leak_slope = self._leak * self._theta_on
         self._theta_min = np.minimum(self._theta_on, self._theta_off)
 
+    def reseed(self, seed: int) -> None:
+        """Restart the noise draws from ``seed``; the sensor instance (mismatch) is kept.
+
+        Call before :meth:`reset` to replay an episode exactly (a Gymnasium ``reset(seed=...)``).
+        """
+        self.rng = np.random.default_rng(seed)
+        n = self.preset.width * self.preset.height
+        self._budget_on = self.rng.standard_exponential(n, dtype=np.float32)
+        self._budget_off = self.rng.standard_exponential(n, dtype=np.float32)
+
     @property
     def shape(self) -> tuple[int, int]:
         """Sensor shape (H, W)."""

@@ -1,0 +1,478 @@
+"""``evgrasp/TransparentCubeGrasp-v0``: grasp the transparent cube on the black sponge.
+
+One environment step is ``control_dt`` seconds of simulated time (default 0.02 s = 10 physics
+steps of 2 ms, each one UR servo period). The action is applied as follows:
+
+- ``ee_delta_pose`` (default): ``a[0:3] * max_translation`` [m] moves the commanded TCP target
+  in the base frame (clamped to ``workspace``), ``a[3:6] * max_rotation`` [rad] rotates it (a
+  rotation vector in the base frame, applied on the left); one mink IK solve per step turns the
+  target into a joint target, which the servo reaches by linear interpolation over the step.
+- ``joint_delta``: ``a[0:6] * max_joint_delta`` [rad] moves the six joint targets.
+- ``a[6]`` in [-1, 1] is the gripper position command (-1 open, +1 closed; 0..255 on the
+  Robotiq scale).
+
+Events (``obs_mode="events"``): after each step the wrist event camera's window holds the
+events of the last ``window_s`` seconds (whole steps). A step in which nothing in the scene
+moved (all qpos changes below 1e-6) is integrated by the emulator's fast static path on the
+last rendered radiance; a step with motion renders the radiance once at its end and runs the
+signal path over the step (event times interpolated within it). Depth is re-rendered only after
+motion; its noise is drawn every step. Counts are sum-pooled from the 640x480 sensor to
+``event_size``; depth is rendered directly at ``depth_size`` (a scaled D435 field of view).
+
+Reward (dense): ``reach + grasp + lift`` with ``reach = 1 - tanh(10 d)`` (d: TCP to cube centre
+in [m]), ``grasp = 1`` when both finger pads touch the cube, ``lift = grasp * min(h / 0.1, 1)``
+(h: cube bottom above the sponge in [m]). Sparse: 1 on success, else 0. Success: grasped and
+lifted >= ``success_height`` for ``success_hold_s``. Terminated on success or when the cube
+leaves the sponge; truncated by the registered time limit.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Literal
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from evgrasp.controllers.errors import ControllerError
+from evgrasp.controllers.ik_controller import IKConfig, IKController
+from evgrasp.controllers.sim_robot import FINGER_CLOSED, MujocoRobot
+from evgrasp.envs.cameras import camera_intrinsics, site_pose_world
+from evgrasp.envs.errors import EnvError, SceneError
+from evgrasp.envs.event_window import EventWindow, pool_factor
+from evgrasp.envs.randomization import RandomizationRanges, sample_scene
+from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.envs.scene import (
+    ARM_JOINTS,
+    HOME_Q,
+    SPONGE_SIZE,
+    SceneOptions,
+    apply_options,
+    arm_dof_indices,
+    arm_qpos_indices,
+    build_scene,
+)
+
+MAX_JOINT_VEL = 10.0
+"""Bound of the ``joint_vel`` observation in [rad/s]."""
+MAX_DEPTH = 10.0
+"""Bound of the ``depth`` observation in [m]."""
+_POSE_LO = np.array([-2.0] * 3 + [-1.0] * 4)
+_POSE_HI = -_POSE_LO
+
+PHASES = ("free", "touching", "grasped", "lifted")
+"""Contact phases reported in ``info["contact_phase"]``."""
+
+
+@dataclass(frozen=True)
+class GraspEnvConfig:
+    """Options of :class:`TransparentCubeGraspEnv`: lengths [m], angles [rad], times [s].
+
+    Attributes:
+        obs_mode: ``"events"`` (event window + depth + proprioception) or ``"state"``
+            (proprioception + cube pose).
+        control_mode: ``"ee_delta_pose"`` or ``"joint_delta"``.
+        control_dt: Simulated time per step; a multiple of the 2 ms servo period.
+        window_s: Event accumulation window.
+        event_size: Event image (W, H); 640x480 divided by an integer (native: (640, 480)).
+        depth_size: Depth image (W, H); native (848, 480).
+        reward_type: ``"dense"`` or ``"sparse"``.
+        randomization: Scene randomization ranges (cube pose, light, sponge shade).
+        initial_pose: ``"observe"`` (cameras straight down above the sponge) or ``"home"``.
+        max_translation: TCP translation per step at |a| = 1.
+        max_rotation: TCP rotation per step at |a| = 1.
+        max_joint_delta: Joint motion per step at |a| = 1 (``joint_delta``).
+        workspace: (min xyz, max xyz) box for the TCP target in the base frame.
+        success_height: Lift that counts as success.
+        success_hold_s: How long the lift must be held.
+        sensor_seed: Seed of the event sensor's fixed pixel mismatch (one physical camera).
+        cube_size: Cube edge length.
+    """
+
+    obs_mode: Literal["events", "state"] = "events"
+    control_mode: Literal["ee_delta_pose", "joint_delta"] = "ee_delta_pose"
+    control_dt: float = 0.02
+    window_s: float = 2.0
+    event_size: tuple[int, int] = (160, 120)
+    depth_size: tuple[int, int] = (212, 120)
+    reward_type: Literal["dense", "sparse"] = "dense"
+    randomization: RandomizationRanges = field(default_factory=RandomizationRanges)
+    initial_pose: Literal["observe", "home"] = "observe"
+    max_translation: float = 0.01
+    max_rotation: float = 0.05
+    max_joint_delta: float = 0.05
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+        (-0.45, 0.2, 0.05),
+        (0.45, 0.8, 0.6),
+    )
+    success_height: float = 0.1
+    success_hold_s: float = 1.0
+    sensor_seed: int = 0
+    cube_size: float = 0.05
+
+    def validate(self) -> None:
+        """Raise :class:`SceneError` naming the first bad option."""
+        choices = {
+            "obs_mode": ("events", "state"),
+            "control_mode": ("ee_delta_pose", "joint_delta"),
+            "reward_type": ("dense", "sparse"),
+            "initial_pose": ("observe", "home"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise SceneError(f"{name}={getattr(self, name)!r}; choose one of {allowed}")
+        n = self.control_dt / MujocoRobot.control_period_s
+        if not (self.control_dt > 0 and abs(n - round(n)) < 1e-6):
+            raise SceneError(f"control_dt={self.control_dt} must be a positive multiple of 0.002")
+        positive = ("window_s", "max_translation", "max_rotation", "max_joint_delta",
+                    "success_height", "success_hold_s")  # fmt: skip
+        for name in positive:
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise SceneError(f"{name}={v!r} must be a positive number")
+        if self.window_s < self.control_dt:
+            raise SceneError(f"window_s={self.window_s} is shorter than control_dt")
+        pool_factor((640, 480), self.event_size)
+        w, h = self.depth_size
+        if not (0 < w <= 848 and 0 < h <= 480):
+            raise SceneError(f"depth_size={tuple(self.depth_size)} must be within 848x480")
+        lo, hi = np.asarray(self.workspace, dtype=float)
+        if lo.shape != (3,) or np.any(lo >= hi):
+            raise SceneError(f"workspace={self.workspace} must be (min xyz, max xyz), min < max")
+        self.randomization.validate()
+        SceneOptions(cube_size=self.cube_size).validate()
+
+
+def _scale_K(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """Intrinsics of an image resized by (sx, sy) (pixel centres at integer coordinates)."""
+    out = K.astype(float).copy()
+    out[0, 0], out[1, 1] = K[0, 0] * sx, K[1, 1] * sy
+    out[0, 2], out[1, 2] = (K[0, 2] + 0.5) * sx - 0.5, (K[1, 2] + 0.5) * sy - 0.5
+    return out
+
+
+def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_axisAngle2Quat(q, w / max(np.linalg.norm(w), 1e-300), float(np.linalg.norm(w)))
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
+
+
+class TransparentCubeGraspEnv(gym.Env):
+    """UR5e + gripper, transparent cube on a black sponge, wrist event and depth cameras.
+
+    Keyword arguments are the fields of :class:`GraspEnvConfig` plus ``render_mode``
+    (``"rgb_array"``: a 480x640 external view). Unknown keywords raise ``TypeError``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        known = {f.name for f in fields(GraspEnvConfig)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise TypeError(
+                f"TransparentCubeGraspEnv got unknown keyword argument(s): {', '.join(unknown)}"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise SceneError(f"render_mode={render_mode!r}; choose None or 'rgb_array'")
+        cfg = GraspEnvConfig(**kwargs)
+        cfg.validate()
+        self.config, self.render_mode = cfg, render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1 / cfg.control_dt)}
+        self.model = build_scene(SceneOptions(cube_size=cfg.cube_size))
+        self.data = mujoco.MjData(self.model)
+        self.robot = MujocoRobot(self.model, self.data)
+        self._n_sub = round(cfg.control_dt / self.robot.control_period_s)
+        self.ik = IKController(config=IKConfig(dt=cfg.control_dt))
+        self._qa, self._va = arm_qpos_indices(self.model), arm_dof_indices(self.model)
+        jr = self.model.jnt_range[[self.model.joint(j).id for j in ARM_JOINTS]]
+        self._q_lo, self._q_hi = jr[:, 0] + math.radians(3), jr[:, 1] - math.radians(3)
+        self._cube_geom = self.model.geom("cube").id
+        self._tcp_site = self.model.site("tcp").id
+        self._pads = (self.model.geom("left_pad").id, self.model.geom("right_pad").id)
+        self._finger = self.model.joint("left_finger_joint").qposadr[0]
+        self._cube_adr = self.model.joint("cube_joint").qposadr[0]
+        self._sponge_xy = self.model.body("sponge").pos[:2].copy()
+        self._sponge_top = float(self.model.body("sponge").pos[2] + SPONGE_SIZE[2] / 2)
+        self._q0 = self._initial_q()
+        self._T_tcp_flange = self._tcp_to_flange()
+        self._renderer: SceneRenderer | None = None
+        self._view: mujoco.Renderer | None = None
+        self._warned_clip = False
+        if cfg.obs_mode == "events":
+            from evgrasp.perception.events import EventEmulator
+
+            self.emulator = EventEmulator(seed=cfg.sensor_seed)
+            p = self.emulator.preset
+            factor = pool_factor((p.width, p.height), cfg.event_size)
+            self._window = EventWindow((p.height, p.width), cfg.window_s, factor)
+            self._renderer = SceneRenderer(self.model)
+        self.observation_space = self._make_obs_space()
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+
+    # ------------------------------------------------------------------------ set-up
+    def _initial_q(self) -> np.ndarray:
+        if self.config.initial_pose == "home":
+            return HOME_Q.copy()
+        from evgrasp.detect_job import observation_pose
+
+        return observation_pose(self.model)
+
+    def _tcp_to_flange(self) -> np.ndarray:
+        d = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, d)
+        T_tcp = site_pose_world(self.model, d, "tcp")
+        return np.linalg.inv(T_tcp) @ site_pose_world(self.model, d, "flange")
+
+    @property
+    def tcp_to_flange(self) -> np.ndarray:
+        """Fixed transform from the ``tcp`` site to the flange (4, 4): T_base_flange =
+        T_base_tcp @ tcp_to_flange."""
+        return self._T_tcp_flange.copy()
+
+    @property
+    def sponge_top(self) -> float:
+        """Height of the sponge's top face in the base frame, in [m]."""
+        return self._sponge_top
+
+    def camera_models(self):
+        """(event, depth) :class:`~evgrasp.perception.cube_perception.CameraModel` at the
+        sizes this environment observes (the depth intrinsics scaled to ``depth_size``)."""
+        from evgrasp.envs.cameras import camera_to_flange
+        from evgrasp.perception.cube_perception import CameraModel
+        from evgrasp.perception.events import get_preset
+
+        p = self.emulator.preset if self.config.obs_mode == "events" else get_preset("evk1-vga")
+        w, h = self.config.event_size
+        s = w / p.width
+        event = CameraModel(_scale_K(p.K, s, s), p.dist_coeffs,
+                            camera_to_flange(self.model, "event_camera"), (h, w))  # fmt: skip
+        intr = camera_intrinsics(self.model, "depth_camera")
+        dw, dh = self.config.depth_size
+        depth = CameraModel(_scale_K(intr.K, dw / intr.width, dh / intr.height), np.zeros(5),
+                            camera_to_flange(self.model, "depth_camera"), (dh, dw))  # fmt: skip
+        return event, depth
+
+    def _make_obs_space(self) -> spaces.Dict:
+        # Finite bounds (observations are clipped to them): |qdot| <= 10 rad/s is over three
+        # times UR's joint speed limit, poses within 2 m of the base, depth within 10 m.
+        f32 = np.float32
+        pose = spaces.Box(_POSE_LO.astype(f32), _POSE_HI.astype(f32))
+        obs = {
+            "joint_pos": spaces.Box(-2 * np.pi, 2 * np.pi, (6,), f32),
+            "joint_vel": spaces.Box(-MAX_JOINT_VEL, MAX_JOINT_VEL, (6,), f32),
+            "gripper": spaces.Box(0.0, 1.0, (2,), f32),
+            "tcp_pose": pose,
+        }
+        if self.config.obs_mode == "state":
+            obs["cube_pose"] = pose
+        else:
+            w, h = self.config.event_size
+            dw, dh = self.config.depth_size
+            obs["events"] = spaces.Box(0, np.iinfo(np.uint16).max, (2, h, w), np.uint16)
+            obs["depth"] = spaces.Box(0.0, MAX_DEPTH, (dh, dw), f32)
+        return spaces.Dict(obs)
+
+    # ------------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Randomize the scene from ``self.np_random`` and start still at the initial pose.
+
+        ``options`` may hold ``"scene"``: a :class:`SceneOptions` to use instead of sampling.
+        """
+        super().reset(seed=seed)
+        rng = self.np_random
+        opts = (options or {}).get("scene")
+        if opts is None:
+            opts = sample_scene(rng, SceneOptions(cube_size=self.config.cube_size),
+                                self.config.randomization)  # fmt: skip
+        apply_options(self.model, self.data, opts)
+        self.data.qpos[self._qa] = self._q0
+        self.data.ctrl[self.robot._act] = self._q0
+        self.robot._q_prev = self._q0.copy()
+        self.robot.set_gripper(0)
+        mujoco.mj_forward(self.model, self.data)
+        # Let the cube sink into the soft sponge contact (0.6 s: then it creeps < 1 um per
+        # step), so that a still arm gives a truly static scene.
+        mujoco.mj_step(self.model, self.data, nstep=300)
+        self._t0 = self.data.time
+        self.ik.reset(self.data.qpos[self._qa])
+        self._q_cmd = self.data.qpos[self._qa].copy()
+        self._T_target = self.ik.tcp_pose()
+        self._held_steps = 0
+        self._ik_ok = True
+        self._depth_rng = np.random.default_rng(int(rng.integers(2**63)))
+        if self.config.obs_mode == "events":
+            self.emulator.reseed(int(rng.integers(2**63)))
+            self._radiance = self._renderer.radiance(self.data)
+            self.emulator.reset(self._radiance, t=0.0)
+            self._window.clear()
+            self._render_depth()
+            self._qpos_seen = self.data.qpos.copy()
+        return self._obs(), self._info()
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float32)
+        if a.shape != (7,):
+            raise EnvError(f"action must have shape (7,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise EnvError(f"action contains NaN or inf: {a.tolist()}")
+        if np.any(np.abs(a) > 1.0):
+            if not self._warned_clip:
+                warnings.warn("actions outside [-1, 1] are clipped", stacklevel=2)
+                self._warned_clip = True
+            a = np.clip(a, -1.0, 1.0)
+        q_goal = self._joint_goal(a.astype(float))
+        self.robot.set_gripper((float(a[6]) + 1.0) * 127.5)
+        self.robot.servo_ramp(q_goal, self._n_sub)
+        self._q_cmd = q_goal
+        if self.config.obs_mode == "events":
+            self._sense()
+        phase, lift, dist = self._contact_state()
+        success_step = phase == "lifted" and lift >= self.config.success_height
+        self._held_steps = self._held_steps + 1 if success_step else 0
+        success = self._held_steps * self.config.control_dt >= self.config.success_hold_s - 1e-9
+        off = self._cube_off_sponge()
+        if self.config.reward_type == "sparse":
+            reward = float(success)
+        else:
+            grasp = float(phase in ("grasped", "lifted"))
+            reward = 1.0 - math.tanh(10.0 * dist) + grasp + grasp * min(lift / 0.1, 1.0)
+        return self._obs(), reward, bool(success or off), False, self._info(phase, success)
+
+    def render(self) -> np.ndarray | None:
+        """External view (480, 640, 3) uint8 in ``rgb_array`` mode, else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._view is None:
+            self._view = mujoco.Renderer(self.model, 480, 640)
+            self._cam = mujoco.MjvCamera()
+            self._cam.lookat[:] = [0.0, 0.45, 0.15]
+            self._cam.distance, self._cam.azimuth, self._cam.elevation = 1.3, 140.0, -25.0
+        self._view.update_scene(self.data, self._cam)
+        return self._view.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._view is not None:
+            self._view.close()
+            self._view = None
+
+    # ------------------------------------------------------------------------ control
+    def _joint_goal(self, a: np.ndarray) -> np.ndarray:
+        c = self.config
+        if c.control_mode == "joint_delta":
+            return np.clip(self._q_cmd + a[:6] * c.max_joint_delta, self._q_lo, self._q_hi)
+        lo, hi = np.asarray(c.workspace)
+        T = self._T_target.copy()
+        T[:3, 3] = np.clip(T[:3, 3] + a[:3] * c.max_translation, lo, hi)
+        if np.any(a[3:6]):
+            T[:3, :3] = _rotvec_matrix(a[3:6] * c.max_rotation) @ T[:3, :3]
+        self._T_target = T
+        try:
+            q = self.ik.step(T, self.data.qpos[self._qa])
+            self._ik_ok = True
+        except ControllerError:
+            # Infeasible QP (e.g. pressed against the table): hold the last joint target.
+            q, self._ik_ok = self._q_cmd.copy(), False
+        return q
+
+    # ------------------------------------------------------------------------ sensing
+    def _render_depth(self) -> None:
+        from evgrasp.envs.rendering import DepthFrame
+
+        w, h = self.config.depth_size
+        intr = camera_intrinsics(self.model, "depth_camera")
+        z = self._renderer.true_depth(self.data, size=(h, w))
+        self._depth_frame = DepthFrame(z, intr.fx * w / intr.width)
+
+    def _sense(self) -> None:
+        t = self.data.time - self._t0
+        # 10 um / 10 urad is ~1/60 pixel at the sponge: below that the scene counts as static.
+        moved = np.max(np.abs(self.data.qpos - self._qpos_seen)) > 1e-5
+        if moved:
+            self._radiance = self._renderer.radiance(self.data)
+            events = self.emulator.step(self._radiance, t)
+            self._render_depth()
+            self._qpos_seen = self.data.qpos.copy()
+        else:
+            duration = t - self.emulator.t
+            chunks = list(self.emulator.static(self._radiance, duration))
+            events = np.concatenate(chunks) if chunks else np.zeros(0, self._window_dtype())
+        self._window.add(events, t)
+
+    @staticmethod
+    def _window_dtype():
+        from evgrasp.perception.events.types import EVENT_DTYPE
+
+        return EVENT_DTYPE
+
+    def _depth(self) -> np.ndarray:
+        return np.minimum(self._depth_frame.measure(self._depth_rng), np.float32(MAX_DEPTH))
+
+    # ------------------------------------------------------------------------ state
+    def _contact_state(self) -> tuple[str, float, float]:
+        """(phase, lift [m], TCP-to-cube distance [m])."""
+        d = self.data
+        n_pads = 0
+        if d.ncon:
+            g = d.contact.geom[: d.ncon]
+            cube = self._cube_geom
+            # The geom on the other side of each contact with the cube.
+            other = np.concatenate([g[g[:, 0] == cube, 1], g[g[:, 1] == cube, 0]])
+            n_pads = int(self._pads[0] in other) + int(self._pads[1] in other)
+        cube_xyz = d.qpos[self._cube_adr : self._cube_adr + 3]
+        lift = float(cube_xyz[2]) - self.config.cube_size / 2 - self._sponge_top
+        dist = float(np.linalg.norm(d.site_xpos[self._tcp_site] - cube_xyz))
+        if n_pads == 2:
+            phase = "lifted" if lift > 0.005 else "grasped"
+        else:
+            phase = "touching" if n_pads else "free"
+        return phase, lift, dist
+
+    def _cube_off_sponge(self) -> bool:
+        x, y, z = self.data.qpos[self._cube_adr : self._cube_adr + 3]
+        hx, hy = SPONGE_SIZE[0] / 2, SPONGE_SIZE[1] / 2
+        outside = abs(x - self._sponge_xy[0]) > hx or abs(y - self._sponge_xy[1]) > hy
+        return bool(outside and z < self._sponge_top + self.config.cube_size)
+
+    def cube_pose(self) -> np.ndarray:
+        """True cube pose: position [m] and quaternion (w, x, y, z) in the base frame. (7,)."""
+        return self.data.qpos[self._cube_adr : self._cube_adr + 7].copy()
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        d, f32 = self.data, np.float32
+        tcp = np.empty(7)
+        tcp[:3] = d.site_xpos[self._tcp_site]
+        mujoco.mju_mat2Quat(tcp[3:], d.site_xmat[self._tcp_site])
+        travel = min(max(d.qpos[self._finger] / FINGER_CLOSED, 0.0), 1.0)
+        obs = {
+            "joint_pos": d.qpos[self._qa].astype(f32),
+            "joint_vel": np.clip(d.qvel[self._va], -MAX_JOINT_VEL, MAX_JOINT_VEL).astype(f32),
+            "gripper": np.array([travel, d.ctrl[self.robot._grip] / 255.0], dtype=f32),
+            "tcp_pose": np.clip(tcp, _POSE_LO, _POSE_HI).astype(f32),
+        }
+        if self.config.obs_mode == "state":
+            obs["cube_pose"] = np.clip(self.cube_pose(), _POSE_LO, _POSE_HI).astype(f32)
+        else:
+            obs["events"] = self._window.counts()
+            obs["depth"] = self._depth()
+        return obs
+
+    def _info(self, phase: str | None = None, success: bool = False) -> dict[str, Any]:
+        if phase is None:
+            phase = self._contact_state()[0]
+        return {
+            "is_success": bool(success),
+            "cube_pose": self.cube_pose(),
+            "contact_phase": phase,
+            "sim_time": float(self.data.time - self._t0),
+            "ik_ok": bool(self._ik_ok),
+        }

@@ -1,0 +1,111 @@
+"""``evgrasp bench env``: steps per second of ``evgrasp/TransparentCubeGrasp-v0``.
+
+Measured in one run: ``state`` mode (both control modes) against the raw cost of its physics
+substeps plus one IK solve on the same action sequence; ``events`` mode at 160x120 and 640x480
+with the arm moving (random actions) and still (zero actions); and sync vs async vector envs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from evgrasp.io_utils import log
+
+ENV_ID = "evgrasp/TransparentCubeGrasp-v0"
+
+
+def _actions(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1, 1, (n, 7)).astype(np.float32)
+
+
+def _steps_per_s(env, actions: np.ndarray) -> float:
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def _raw_steps_per_s(env, actions: np.ndarray) -> float:
+    """The same substeps and one IK solve per step, without the environment around them."""
+    from evgrasp.envs.grasp_env import _rotvec_matrix
+
+    u = env.unwrapped
+    u.reset(seed=0)
+    m, d, ik, c = u.model, u.data, u.ik, u.config
+    act = u.robot._act
+    qa = u._qa
+    T = ik.tcp_pose()
+    lo, hi = np.asarray(c.workspace)
+    t0 = time.perf_counter()
+    for a in actions:
+        T[:3, 3] = np.clip(T[:3, 3] + a[:3] * c.max_translation, lo, hi)
+        T[:3, :3] = _rotvec_matrix(a[3:6] * c.max_rotation) @ T[:3, :3]
+        d.ctrl[act] = ik.step(T, d.qpos[qa])
+        mujoco.mj_step(m, d, nstep=u._n_sub)
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def _vector_steps_per_s(mode: str, n_envs: int, steps: int) -> float:
+    envs = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode="state")
+    try:
+        envs.reset(seed=0)
+        actions = _actions(steps * n_envs).reshape(steps, n_envs, 7)
+        t0 = time.perf_counter()
+        for a in actions:
+            envs.step(a)
+        return steps * n_envs / (time.perf_counter() - t0)
+    finally:
+        envs.close()
+
+
+def bench_env(args: argparse.Namespace) -> dict:
+    import evgrasp.envs  # noqa: F401  (registration)
+
+    out: dict = {}
+    n = args.steps
+    acts = _actions(n)
+    env = gym.make(ENV_ID, obs_mode="state")
+    out["state_ee_steps_per_s"] = _steps_per_s(env, acts)
+    out["state_ee_raw_steps_per_s"] = _raw_steps_per_s(env, acts)
+    out["state_ee_cost_ratio"] = out["state_ee_raw_steps_per_s"] / out["state_ee_steps_per_s"]
+    env.close()
+    ee, raw = out["state_ee_steps_per_s"], out["state_ee_raw_steps_per_s"]
+    log(f"bench: state/ee_delta_pose {ee:.0f} steps/s, raw {raw:.0f}, ratio {raw / ee:.2f}")
+    env = gym.make(ENV_ID, obs_mode="state", control_mode="joint_delta")
+    out["state_joint_steps_per_s"] = _steps_per_s(env, acts)
+    u = env.unwrapped
+    u.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(u.model, u.data, nstep=u._n_sub)
+    out["state_joint_raw_steps_per_s"] = n / (time.perf_counter() - t0)
+    out["state_joint_cost_ratio"] = (
+        out["state_joint_raw_steps_per_s"] / out["state_joint_steps_per_s"]
+    )
+    env.close()
+    log(f"bench: state/joint_delta {out['state_joint_steps_per_s']:.0f} steps/s "
+        f"(ratio {out['state_joint_cost_ratio']:.2f})")  # fmt: skip
+    for size in ((160, 120), (640, 480)):
+        env = gym.make(ENV_ID, obs_mode="events", event_size=size)
+        key = f"events_{size[0]}x{size[1]}"
+        out[f"{key}_moving_steps_per_s"] = _steps_per_s(env, _actions(args.event_steps))
+        still = np.zeros((args.event_steps, 7), np.float32)
+        still[:, 6] = -1
+        out[f"{key}_still_steps_per_s"] = _steps_per_s(env, still)
+        env.close()
+        log(f"bench: {key}: moving {out[f'{key}_moving_steps_per_s']:.1f} steps/s, still "
+            f"{out[f'{key}_still_steps_per_s']:.1f}")  # fmt: skip
+    sync = _vector_steps_per_s("sync", 2, n // 4)
+    asyn = _vector_steps_per_s("async", 2, n // 4)
+    out.update(vector_sync_2_steps_per_s=sync, vector_async_2_steps_per_s=asyn,
+               async_speedup_2_workers=asyn / sync)  # fmt: skip
+    log(f"bench: 2 envs sync {sync:.0f} steps/s, async {asyn:.0f} ({asyn / sync:.2f}x)")
+    return out

@@ -1,0 +1,177 @@
+"""The Gymnasium environment: registration, checker, determinism, vector envs, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import warnings
+from importlib import metadata
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import evgrasp.envs  # noqa: F401  (registers on editable installs too)
+from evgrasp.envs.errors import EnvError, SceneError
+from evgrasp.gym_registration import ENV_ID, MAX_EPISODE_STEPS
+
+
+def _editable() -> bool:
+    dist = metadata.distribution("evgrasp")
+    text = dist.read_text("direct_url.json") or "{}"
+    if json.loads(text).get("dir_info", {}).get("editable"):
+        return True
+    return any(f.name.startswith("__editable__") for f in dist.files or [])
+
+
+@pytest.mark.skipif(_editable(), reason="the start-up hook is installed by regular installs only")
+def test_plain_gym_make_without_importing_evgrasp():
+    code = (
+        "import sys, gymnasium as gym\n"
+        f"env = gym.make({ENV_ID!r}, obs_mode='state')\n"
+        "obs, _ = env.reset(seed=0)\n"
+        f"assert env.spec.max_episode_steps == {MAX_EPISODE_STEPS}\n"
+        "print(sorted(obs))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tempfile.gettempdir(), timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "cube_pose" in out.stdout
+
+
+def test_entry_point_is_declared():
+    eps = metadata.entry_points(group="gymnasium.envs")
+    assert any(ep.value == "evgrasp.gym_registration:register_envs" for ep in eps)
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "events"])
+def test_check_env_passes(obs_mode):
+    env = gym.make(ENV_ID, obs_mode=obs_mode, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the checker's warnings count as failures here
+        check_env(env.unwrapped)
+    frame = env.unwrapped.render()
+    assert frame.shape == (480, 640, 3) and frame.std() > 5
+    env.close()
+
+
+def _rollout(seed: int, steps: int, **kwargs):
+    env = gym.make(ENV_ID, **kwargs)
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    rewards = []
+    for _ in range(steps):
+        obs, r, _, truncated, _ = env.step(env.action_space.sample())
+        trace.append(obs)
+        rewards.append(r)
+        assert not truncated
+    env.close()
+    return trace, rewards
+
+
+def test_same_seed_same_observations_rewards_and_events():
+    a, ra = _rollout(3, 50, obs_mode="events")
+    b, rb = _rollout(3, 50, obs_mode="events")
+    assert ra == rb
+    for oa, ob in zip(a, b, strict=True):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k], err_msg=k)
+    assert a[-1]["events"].sum() > 0
+    c, _ = _rollout(4, 5, obs_mode="events")
+    assert not np.array_equal(c[-1]["events"], a[5]["events"])
+
+
+def test_still_arm_accumulates_static_events_over_the_window():
+    env = gym.make(ENV_ID, obs_mode="events", window_s=0.2)
+    env.reset(seed=0)
+    hold = np.zeros(7, np.float32)
+    hold[6] = -1
+    totals = []
+    for _ in range(30):
+        obs, *_ = env.step(hold)
+        totals.append(int(obs["events"].sum()))
+    env.close()
+    # Growing for 10 steps (0.2 s), then a sliding window: about flat.
+    assert totals[4] < totals[9]
+    assert 0.5 * totals[4] < totals[9] - totals[4] < 2.0 * totals[4]
+    late = np.array(totals[15:])
+    assert late.std() < 0.1 * late.mean()
+    assert obs["depth"].dtype == np.float32 and (obs["depth"] > 0).mean() > 0.8
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_vector_envs_run_4_envs_for_100_steps(mode):
+    envs = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode=mode, obs_mode="state")
+    try:
+        obs, _ = envs.reset(seed=0)
+        assert obs["cube_pose"].shape == (4, 7)
+        # Different scenes per sub-env (seeds 0..3).
+        assert len({tuple(np.round(p[:2], 4)) for p in obs["cube_pose"]}) == 4
+        for _ in range(100):
+            obs, r, *_ = envs.step(envs.action_space.sample())
+        assert np.all(np.isfinite(r)) and obs["joint_pos"].shape == (4, 6)
+    finally:
+        envs.close()
+
+
+def test_time_limit_truncates():
+    env = gym.make(ENV_ID, obs_mode="state", max_episode_steps=5)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(7, np.float32))[3] for _ in range(5)]
+    assert flags == [False] * 4 + [True]
+    env.close()
+
+
+def test_bad_actions_and_kwargs():
+    with pytest.raises(TypeError, match="bogus, colour"):
+        gym.make(ENV_ID, obs_mode="state", colour="red", bogus=1)
+    with pytest.raises(SceneError, match="obs_mode"):
+        gym.make(ENV_ID, obs_mode="pixels")
+    with pytest.raises(SceneError, match="event_size"):
+        gym.make(ENV_ID, event_size=(100, 100))
+    env = gym.make(ENV_ID, obs_mode="state").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(EnvError, match="NaN"):
+        env.step(np.array([np.nan, 0, 0, 0, 0, 0, 0], np.float32))
+    with pytest.warns(UserWarning, match="clipped"):
+        env.step(np.full(7, 5.0, np.float32))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.step(np.full(7, 5.0, np.float32))  # warned once only
+    env.close()
+
+
+def test_ee_delta_moves_the_tcp_and_joint_delta_moves_joints():
+    env = gym.make(ENV_ID, obs_mode="state").unwrapped
+    obs, _ = env.reset(seed=0)
+    a = np.zeros(7, np.float32)
+    a[2] = 1.0  # +z at 10 mm per step
+    for _ in range(20):
+        obs2, *_ = env.step(a)
+    dz = obs2["tcp_pose"][2] - obs["tcp_pose"][2]
+    assert 0.15 < dz < 0.21
+    assert np.abs(obs2["tcp_pose"][:2] - obs["tcp_pose"][:2]).max() < 0.005
+    env.close()
+    env = gym.make(ENV_ID, obs_mode="state", control_mode="joint_delta").unwrapped
+    obs, _ = env.reset(seed=0)
+    a = np.zeros(7, np.float32)
+    a[0] = 1.0
+    for _ in range(10):
+        obs2, *_ = env.step(a)
+    assert obs2["joint_pos"][0] - obs["joint_pos"][0] == pytest.approx(0.5, abs=0.05)
+    env.close()
+
+
+def test_scripted_policy_grasps_through_the_env_api():
+    from evgrasp.controllers.env_policy import ScriptedEnvPolicy, run_env_episode
+
+    env = gym.make(ENV_ID, obs_mode="events", event_size=(640, 480), depth_size=(424, 240))
+    result = run_env_episode(env, ScriptedEnvPolicy(env), seed=1)
+    env.close()
+    assert result["success"], result
+    assert result["position_error_mm"] < 3.0
+    assert result["steps"] < MAX_EPISODE_STEPS
