@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from evgrasp.controllers.errors import ControllerError
+from evgrasp.controllers.errors import ControllerError, RobotFault
 from evgrasp.controllers.ik_controller import IKController, cartesian_path
 from evgrasp.controllers.interfaces import DepthSource, EventSource, Robot
 from evgrasp.perception.cube_detection import CubePose
@@ -45,6 +45,7 @@ class PolicyResult:
     attempts: int = 0
     tracking_rms_mm: float = 0.0
     max_joint_step_rad: float = 0.0
+    aborted: bool = False
     log: list[str] = field(default_factory=list)
 
 
@@ -179,6 +180,12 @@ class GraspPolicy:
                 self._grasp(cube)
                 result.success, result.phase, result.reason = True, "done", ""
                 break
+            except RobotFault as exc:
+                # The arm stopped or is unreachable: no retreat, no retry, nothing more sent.
+                result.phase, result.reason = self.phase, f"robot fault: {exc}"
+                result.log.append(f"attempt {attempt + 1} aborted in {self.phase}: {exc}")
+                result.aborted = True
+                break
             except ControllerError as exc:
                 result.phase, result.reason = self.phase, str(exc)
                 result.log.append(f"attempt {attempt + 1} failed in {self.phase}: {exc}")
@@ -191,7 +198,7 @@ class GraspPolicy:
         if self._track:
             result.tracking_rms_mm = float(np.sqrt(np.mean(np.square(self._track))) * 1e3)
         result.max_joint_step_rad = self._max_step
-        if result.success:
+        if result.success or result.aborted:
             return result
         self._retreat(result)
         return result

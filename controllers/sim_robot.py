@@ -33,6 +33,7 @@ class MujocoRobot:
         self._act = arm_actuator_indices(model)
         self._grip = model.actuator("gripper").id
         self._finger = model.joint("left_finger_joint").qposadr[0]
+        self._finger_dof = model.joint("left_finger_joint").dofadr[0]
         self._steps = max(1, round(self.control_period_s / model.opt.timestep))
         self.on_step = on_step
         self.commands = 0

@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import evgrasp
+from evgrasp.controllers.errors import ControllerError
 from evgrasp.io_utils import log, print_json
 
 
@@ -105,6 +106,8 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "evgrasp.perception.events.cli",
     "evgrasp.bench",
     "evgrasp.calibrate_cli",
+    "evgrasp.ursim_cli",
+    "evgrasp.run_job",
 )
 
 
@@ -117,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         log("evgrasp: interrupted")
         return 130
-    except (CliError, ValueError, OSError) as exc:
+    except (CliError, ValueError, OSError, ControllerError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"evgrasp: error: {message}\n")
         return 2

@@ -1,0 +1,265 @@
+"""``evgrasp run --config FILE [--execute] [--yes] [--json]``: the scripted grasp on the
+configured backends.
+
+Dry run (the default): the robot is only read (no control interface, no script, no gripper
+command); the policy runs against a :class:`DryRunRobot` that assumes perfect tracking, with
+the emulated cameras rendered at the planned poses, and the planned motions are printed. With
+``--execute`` and ``[robot] armed = true`` it moves the arm, after a confirmation on a terminal
+unless ``--yes``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from evgrasp.config import ConfigError, RunConfig, load_config
+from evgrasp.controllers.errors import ControllerError
+from evgrasp.io_utils import log
+
+
+class DryRunRobot:
+    """Records motions instead of sending them; joints follow the commands exactly.
+
+    The same guards as the real backend run on every target (workspace box, joint range).
+    """
+
+    def __init__(self, q0: np.ndarray, config, period_s: float = 0.002) -> None:
+        from evgrasp.controllers.ur_rtde_robot import ArmKinematics
+
+        self.q, self.cfg = np.asarray(q0, dtype=float), config
+        self.control_period_s = period_s
+        self.kin = ArmKinematics()
+        self.motions: list[dict] = []
+        self._servo: dict | None = None
+
+    def _tcp(self, q) -> list[float]:
+        return np.round(self.kin.poses(q)[1][:3, 3], 4).tolist()
+
+    def _check(self, q) -> None:
+        p = self.kin.poses(q)[1][:3, 3]
+        lo, hi = np.asarray(self.cfg.workspace_min), np.asarray(self.cfg.workspace_max)
+        if np.any(p < lo) or np.any(p > hi):
+            raise ControllerError(
+                f"planned TCP {np.round(p, 3).tolist()} is outside the workspace box: refused"
+            )
+
+    def _end_servo(self) -> None:
+        if self._servo is not None:
+            self._servo["to_tcp"] = self._tcp(self.q)
+            self.motions.append(self._servo)
+            self._servo = None
+
+    def joint_positions(self) -> np.ndarray:
+        return self.q.copy()
+
+    def flange_pose(self) -> np.ndarray:
+        return self.kin.poses(self.q)[0]
+
+    def servo_joints(self, q) -> None:
+        q = np.clip(np.asarray(q, dtype=float), self.kin.lower, self.kin.upper)
+        self._check(q)
+        if self._servo is None:
+            self._servo = {"type": "servo_path", "from_tcp": self._tcp(self.q), "duration_s": 0.0}
+        self._servo["duration_s"] = round(self._servo["duration_s"] + self.control_period_s, 3)
+        self.q = q
+
+    def move_joints(self, q, speed: float = 1.0, accel: float = 1.4) -> None:
+        self._end_servo()
+        q = np.asarray(q, dtype=float)
+        for s in np.linspace(0, 1, 20):
+            self._check(self.q + s * (q - self.q))
+        self.motions.append(
+            {
+                "type": "moveJ",
+                "q": np.round(q, 4).tolist(),
+                "speed": min(speed, self.cfg.max_joint_speed),
+            }
+        )
+        self.q = q
+
+    def gripper(self, position: int, speed: int = 255, force: int = 150) -> None:
+        self._end_servo()
+        self.motions.append({"type": "gripper", "position": int(position)})
+
+    def gripper_holding(self) -> bool:
+        return True  # planned: assume the grasp holds
+
+    def hold(self, seconds: float) -> None:
+        self._end_servo()
+
+    def stop(self) -> None:
+        self._end_servo()
+
+    def close(self) -> None:
+        self._end_servo()
+
+
+def _perception(cfg: RunConfig, model):
+    """CubePerception from the calibration file (intrinsics + hand-eye) or the model's truth."""
+    from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
+    from evgrasp.envs.scene import SPONGE_SIZE
+    from evgrasp.perception.cube_perception import CameraModel, CubePerception
+    from evgrasp.perception.events import get_preset
+
+    p = get_preset("evk1-vga")
+    K, dist = p.K, p.dist_coeffs
+    T_fc = camera_to_flange(model, "event_camera")
+    if cfg.calibration_file:
+        from evgrasp.perception.calibration_io import read_opencv_yaml
+
+        intr, w, h, T = read_opencv_yaml(cfg.calibration_file)
+        if (w, h) != (p.width, p.height):
+            raise ConfigError(f"{cfg.calibration_file}: {w}x{h} does not match the 640x480 camera")
+        K, dist = intr.K, np.array([intr.k1, intr.k2, 0, 0, 0])
+        T_fc = T if T is not None else T_fc
+    di = camera_intrinsics(model, "depth_camera")
+    dcam = CameraModel(
+        di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
+    )
+    return CubePerception(
+        CameraModel(K, dist, T_fc, (p.height, p.width)), dcam, 0.05, SPONGE_SIZE[2]
+    )
+
+
+def _confirm(cfg: RunConfig, assume_yes: bool) -> None:
+    if assume_yes:
+        return
+    if not sys.stdin.isatty():
+        raise ConfigError("--execute needs confirmation on a terminal, or --yes")
+    target = "the simulated arm" if cfg.backend == "sim" else f"the robot at {cfg.robot.host}"
+    answer = input(f"Move {target}? Type 'yes' to continue: ")
+    if answer.strip().lower() != "yes":
+        raise ConfigError("not confirmed: nothing was sent")
+
+
+def _sources(cfg: RunConfig, robot, twin, in_twin: bool):
+    """Event and depth sources; ``in_twin``: the robot IS the twin's arm (sim backend)."""
+    from evgrasp.controllers import sensors
+
+    ev = cfg.event
+    if in_twin and ev.source == "emulated" and cfg.depth.source == "emulated":
+        from evgrasp.controllers.sim_robot import MujocoDepthSource, MujocoEventSource
+        from evgrasp.perception.events import EventEmulator
+
+        return (
+            MujocoEventSource(robot, EventEmulator(seed=cfg.seed), twin.renderer),
+            MujocoDepthSource(robot, twin.renderer, np.random.default_rng(cfg.seed)),
+        )
+    if ev.source == "emulated":
+        events = sensors.TwinEventSource(robot, twin, seed=cfg.seed)
+    elif ev.source == "file":
+        events = sensors.FileEventSource(robot, ev.path)
+    else:
+        events = sensors.prophesee_source(robot)
+    if cfg.depth.source == "emulated":
+        depth = sensors.TwinDepthSource(robot, twin, seed=cfg.seed)
+    elif cfg.depth.source == "realsense":
+        depth = sensors.realsense_source(robot)
+    else:
+        depth = None
+    return events, depth
+
+
+def run_configured(cfg: RunConfig, execute: bool) -> dict:
+    """Run the scripted grasp on the configured backends. Returns the outcome."""
+    from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
+    from evgrasp.controllers.ik_controller import IKController
+    from evgrasp.controllers.sensors import SceneTwin
+    from evgrasp.detect_job import observation_pose
+    from evgrasp.envs.scene import HOME_Q
+
+    if execute and not cfg.robot.armed:
+        raise ConfigError(f"{cfg.path}: [robot] armed = false; set it to true to move the arm")
+    twin = SceneTwin(cfg.seed)
+    model = twin.model
+    observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+    ik = IKController()
+    perception = _perception(cfg, model)
+    policy_cfg = PolicyConfig(
+        window_s=cfg.event.window_s,
+        workspace_min=cfg.robot.workspace_min,
+        workspace_max=cfg.robot.workspace_max,
+    )
+    closers = [twin.close]
+    out: dict = {"backend": cfg.backend, "executed": bool(execute), "config": cfg.path}
+    t0 = time.perf_counter()
+    try:
+        if cfg.backend == "sim" and execute:
+            from evgrasp.controllers.sim_robot import MujocoRobot
+
+            robot = MujocoRobot(twin.model, twin.data)
+        elif cfg.backend == "sim":
+            robot = DryRunRobot(HOME_Q, cfg.robot)
+        else:
+            robot = _ur_robot(cfg, execute, closers)
+        in_twin = cfg.backend == "sim" and execute
+        events, depth = _sources(cfg, robot, twin, in_twin)
+        policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q, policy_cfg)
+        result = policy.run()
+    finally:
+        for close in reversed(closers):
+            close()
+    if isinstance(robot, DryRunRobot):
+        robot.close()
+        out["motions"] = robot.motions
+        out["planned_motions"] = len(robot.motions)
+    out.update(
+        success=bool(result.success),
+        phase=result.phase,
+        reason=result.reason,
+        attempts=result.attempts,
+        wall_seconds=time.perf_counter() - t0,
+    )
+    if result.cube is not None:
+        out["cube_position"] = np.round(result.cube.position, 4).tolist()
+    if cfg.backend == "sim" and execute:
+        out["cube_lift_m"] = twin.cube_lift()
+        out["success"] = out["success"] and out["cube_lift_m"] >= 0.1
+    return out
+
+
+def _ur_robot(cfg: RunConfig, execute: bool, closers: list):
+    from evgrasp.controllers.robotiq_socket import RobotiqSocketGripper
+    from evgrasp.controllers.ur_rtde_robot import UrRtdeRobot
+
+    gripper = None
+    if execute:
+        g = cfg.gripper
+        gripper = RobotiqSocketGripper(g.host, g.port, g.timeout_s)
+    real = UrRtdeRobot(cfg.robot, gripper, execute=execute)
+    closers.append(real.close)
+    if execute:
+        if gripper is not None:
+            gripper.activate()
+        return real
+    # Dry run: read the measured joints once, then plan without sending anything.
+    return DryRunRobot(real.joint_positions(), cfg.robot, real.control_period_s)
+
+
+def cmd_run(args: argparse.Namespace) -> dict:
+    cfg = load_config(args.config)
+    execute = bool(args.execute)
+    if execute:
+        _confirm(cfg, args.yes)
+    else:
+        log("evgrasp run: dry run (add --execute to move the arm); nothing that moves is sent")
+    out = run_configured(cfg, execute)
+    if not args.json:
+        for m in out.get("motions", []):
+            print(" ".join(f"{k}={v}" for k, v in m.items()))
+        status = "succeeded" if out["success"] else f"failed in {out['phase']}: {out['reason']}"
+        print(f"{'grasp' if execute else 'planned grasp'} {status}")
+    return out
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run the grasp policy on the configured robot (dry run default)")
+    p.add_argument("--config", required=True, help="TOML configuration (see evgrasp.config)")
+    p.add_argument("--execute", action="store_true", help="actually move the arm")
+    p.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_run)
