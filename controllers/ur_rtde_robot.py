@@ -103,6 +103,7 @@ class UrRtdeRobot:
         self.kin = ArmKinematics()
         self.gripper_dev = gripper
         self.fault: str | None = None
+        self._link_lost = False
         self.sent: list[str] = []
         self._ctrl = None
         self._lock = threading.RLock()  # one caller of the control interface at a time
@@ -163,10 +164,10 @@ class UrRtdeRobot:
         self._alive = time.monotonic()
         if self.fault is not None:
             raise RobotFault(self.fault)
-        problem = None
+        problem, lost = None, False
         try:
             if not self._recv.isConnected():
-                problem = "lost the RTDE connection to the robot"
+                problem, lost = "lost the RTDE connection to the robot", True
             else:
                 ts = self._recv.getTimestamp()
                 now = time.monotonic()
@@ -182,14 +183,19 @@ class UrRtdeRobot:
                 elif any(bits & (1 << b) for b in FAULT_BITS):
                     problem = f"robot safety fault (safety status bits {bits:#x})"
         except RuntimeError as exc:
-            problem = f"robot communication failed: {exc}"
+            problem, lost = f"robot communication failed: {exc}", True
         if problem is not None:
-            self._on_fault(problem)
+            self._on_fault(problem, lost)
 
-    def _on_fault(self, problem: str) -> None:
-        """Send one stop request, latch the fault, raise."""
+    def _on_fault(self, problem: str, link_lost: bool = False) -> None:
+        """Send one stop request (unless the link is gone), latch the fault, raise.
+
+        Over a lost link nothing is sent: the client would block trying to reconnect, and a
+        UR controller stops the control script by itself when its RTDE client disappears."""
         self.fault = problem
-        self._stop_now()
+        self._link_lost = link_lost
+        if not link_lost:
+            self._stop_now()
         raise RobotFault(problem)
 
     def _stop_now(self) -> None:
@@ -254,7 +260,7 @@ class UrRtdeRobot:
                     q.tolist(), 0.5, 0.5, self.control_period_s, cfg.servo_lookahead, cfg.servo_gain
                 )
         except RuntimeError as exc:
-            self._on_fault(f"servoJ failed: {exc}")
+            self._on_fault(f"servoJ failed (robot connection lost?): {exc}", link_lost=True)
         self._q_cmd = q
         c.waitPeriod(t0)
 
@@ -276,7 +282,7 @@ class UrRtdeRobot:
                 c.servoStop()
                 ok = c.moveJ(q.tolist(), speed, accel, True)
         except RuntimeError as exc:
-            self._on_fault(f"moveJ failed: {exc}")
+            self._on_fault(f"moveJ failed (robot connection lost?): {exc}", link_lost=True)
         self.sent.append("moveJ")
         if not ok:
             self._on_fault("the controller refused moveJ")
@@ -323,8 +329,9 @@ class UrRtdeRobot:
         if self._ctrl is not None:
             if self.fault is None:
                 self._stop_now()
-            with contextlib.suppress(RuntimeError):
-                self._ctrl.disconnect()
+            if not self._link_lost:
+                with contextlib.suppress(RuntimeError):
+                    self._ctrl.disconnect()
             self._ctrl = None
         if getattr(self, "_recv", None) is not None:
             with contextlib.suppress(RuntimeError):

@@ -112,6 +112,7 @@ class UrSimServer:
         self.stall_until = 0.0
         self.fault_time: float | None = None
         self.stop_latency_ms: float | None = None
+        self.after_stop = 0
         self.watchdog_hz = 0.0
         self.last_kick = 0.0
         self._listeners: list[socket.socket] = []
@@ -204,6 +205,7 @@ class UrSimServer:
             "q": self.plant.state["actual_q"],
             "protective_stop": self.plant.protective_stop,
             "stop_latency_ms": self.stop_latency_ms,
+            "commands_after_stop": self.after_stop,
             "program_running": self.program_running,
             "connections": self.connection_count(),
         }
@@ -211,7 +213,7 @@ class UrSimServer:
     def protective_stop(self) -> None:
         self.plant.protective_stop = True
         self.fault_time = time.monotonic()
-        self.stop_latency_ms = None
+        self.stop_latency_ms, self.after_stop = None, 0
         self.log("fault: protective stop")
 
     # ------------------------------------------------------------------ RTDE
@@ -377,6 +379,8 @@ class UrSimServer:
     def _record(self, cmd: int, accepted: bool) -> None:
         now = time.monotonic()
         self.commands.append(CommandRecord(now, cmd, NAMES.get(cmd, f"cmd{cmd}"), accepted))
+        if self.stop_latency_ms is not None and cmd not in STOPS:
+            self.after_stop += 1
         if cmd in STOPS and self.fault_time is not None and self.stop_latency_ms is None:
             self.stop_latency_ms = (now - self.fault_time) * 1e3
             self.log(f"stop request {NAMES.get(cmd)} {self.stop_latency_ms:.1f} ms after fault")
