@@ -1,4 +1,4 @@
-"""MuJoCo scene, cameras, rendering helpers and (later) Gymnasium environments of evgrasp."""
+"""MuJoCo scene, cameras, rendering helpers and the Gymnasium environment of evgrasp."""
 
 import evgrasp  # noqa: F401  (selects the headless GL backend before mujoco is imported)
 from evgrasp.envs.errors import SceneError

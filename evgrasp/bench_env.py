@@ -53,8 +53,12 @@ def _raw_steps_per_s(env, actions: np.ndarray) -> float:
     return len(actions) / (time.perf_counter() - t0)
 
 
-def _vector_steps_per_s(mode: str, n_envs: int, steps: int) -> float:
-    envs = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode="state")
+def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "state") -> float:
+    # Workers are spawned, not forked: a fork of a process that already rendered (EGL / Mesa
+    # threads) can deadlock in the child.
+    kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
+    envs = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode=obs_mode,
+                        **kwargs)  # fmt: skip
     try:
         envs.reset(seed=0)
         actions = _actions(steps * n_envs).reshape(steps, n_envs, 7)
@@ -108,4 +112,11 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(vector_sync_2_steps_per_s=sync, vector_async_2_steps_per_s=asyn,
                async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: 2 envs sync {sync:.0f} steps/s, async {asyn:.0f} ({asyn / sync:.2f}x)")
+    # Events mode: steps cost ~30-80 ms, so the pipes' overhead no longer dominates.
+    n_ev = max(4, args.event_steps // 2)
+    sync = _vector_steps_per_s("sync", 2, n_ev, "events")
+    asyn = _vector_steps_per_s("async", 2, n_ev, "events")
+    out.update(events_vector_sync_2_steps_per_s=sync, events_vector_async_2_steps_per_s=asyn,
+               events_async_speedup_2_workers=asyn / sync)  # fmt: skip
+    log(f"bench: events 2 envs sync {sync:.1f} steps/s, async {asyn:.1f} ({asyn / sync:.2f}x)")
     return out
