@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import tempfile
 import warnings
 from importlib import metadata
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -20,11 +20,14 @@ from evgrasp.gym_registration import ENV_ID, MAX_EPISODE_STEPS
 
 
 def _editable() -> bool:
-    dist = metadata.distribution("evgrasp")
-    text = dist.read_text("direct_url.json") or "{}"
-    if json.loads(text).get("dir_info", {}).get("editable"):
-        return True
-    return any(f.name.startswith("__editable__") for f in dist.files or [])
+    """True when evgrasp is imported from a source tree (editable install), not site-packages;
+    only regular installs ship the start-up hook."""
+    import site
+
+    import evgrasp
+
+    here = Path(evgrasp.__file__).resolve()
+    return not any(here.is_relative_to(Path(p).resolve()) for p in site.getsitepackages())
 
 
 @pytest.mark.skipif(_editable(), reason="the start-up hook is installed by regular installs only")
