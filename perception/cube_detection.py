@@ -43,6 +43,10 @@ class CubeDetection:
     confidence: float = 0.0
     mask: np.ndarray | None = field(default=None, repr=False)
     area_px: float = 0.0
+    observable: np.ndarray | None = field(default=None, repr=False)
+    """Where the hole could be seen (inside the sponge's hull); None = everywhere."""
+    clipped: bool = False
+    """The hole touches the sponge's outline (the cube's silhouette may extend beyond it)."""
 
 
 @dataclass
@@ -98,6 +102,7 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     cv2.fillConvexPoly(filled, hull, 1)
     filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
     holes = (filled > 0) & (sponge == 0)
+    border = (filled - cv2.erode(filled, np.ones((5, 5), np.uint8))).astype(bool)
     hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
     best = None
     for k in range(1, hn):
@@ -114,25 +119,29 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
         rect = cv2.minAreaRect(max(cnts, key=cv2.contourArea))
         rect_area = rect[1][0] * rect[1][1]
         fill = area / rect_area if rect_area > 0 else 0.0
-        if fill < 0.7:
+        # A hole cut by the sponge's outline (cube near the edge, its silhouette reaching the
+        # table) is a clipped rectangle: accept a lower fill, but only with strong contrast.
+        clipped = bool(np.any(mask & border))
+        if fill < (0.55 if clipped else 0.7):
             continue
         inside = rate[mask > 0].mean()
         ring = cv2.dilate(mask, np.ones((9, 9), np.uint8)) - mask
         outside = rate[ring > 0].mean() if ring.any() else rate.mean()
         contrast = (outside - inside) / max(outside, 1e-9)
         score = contrast * fill
-        if contrast < 0.3:
+        if contrast < (0.45 if clipped else 0.3):
             continue
         if best is None or score > best[0]:
-            best = (score, mask, rect, area)
+            best = (score, mask, rect, area, clipped)
     if best is None:
         return CubeDetection(False, "no cube-sized event-free hole inside the sponge")
-    score, mask, rect, area = best
+    score, mask, rect, area, clipped = best
     mask = _fine_mask(c / window_s, mask, filled)
     angle = _hough_angle(mask, rect[2])
     corners = cv2.boxPoints(rect)
     return CubeDetection(True, "", corners, (float(rect[0][0]), float(rect[0][1])), angle,
-                         float(np.clip(score, 0, 1)), mask.astype(bool), area)  # fmt: skip
+                         float(np.clip(score, 0, 1)), mask.astype(bool), area,
+                         filled.astype(bool), clipped)  # fmt: skip
 
 
 def _fine_mask(rate: np.ndarray, coarse: np.ndarray, inside: np.ndarray) -> np.ndarray:
@@ -215,14 +224,22 @@ def localise(det: CubeDetection, z_bottom: float, size: float, K: np.ndarray, di
     yaw = math.radians(det.angle_deg or 0.0) + cam_yaw
     target = det.mask.astype(bool)
     ys, xs = np.nonzero(target)
-    pad = 20
+    pad = 40 if det.clipped else 20
     y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad, shape[0])
     x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad, shape[1])
     tgt = target[y0:y1, x0:x1]
 
+    # Only where the hole could be seen counts: a silhouette part beyond the sponge's outline
+    # (over the event-poor table) is neither evidence for nor against a pose.
+    seen = None
+    if det.clipped and det.observable is not None:
+        seen = det.observable[y0:y1, x0:x1]
+
     def iou(p):
         m = silhouette_mask(np.array([p[0], p[1], z]), p[2], size, K, dist, T, shape)[y0:y1, x0:x1]
         m = m.astype(bool)
+        if seen is not None:
+            m &= seen
         inter = np.count_nonzero(m & tgt)
         union = np.count_nonzero(m | tgt)
         return inter / union if union else 0.0

@@ -149,6 +149,7 @@ def test_protective_stop_aborts_within_100ms_and_sends_nothing_more(emulator, tm
     assert not res["success"] and "protective stop" in res["reason"]
     time.sleep(0.5)
     st = emulator.status()
+    print(f"stop request {st['stop_latency_ms']:.1f} ms after the protective stop")
     assert st["stop_latency_ms"] is not None and st["stop_latency_ms"] < 100
     assert st["commands_after_stop"] == 0
 
@@ -168,6 +169,7 @@ def test_emulator_killed_mid_move_gives_a_clear_error_within_3s(tmp_path):
     res = json.loads(out.strip().splitlines()[-1])
     assert not res["success"]
     assert "connection" in res["reason"] or "communication" in res["reason"], res["reason"]
+    print(f"run ended {elapsed:.2f} s after the emulator was killed: {res['reason']}")
     assert elapsed < 3.0, f"run ended {elapsed:.1f} s after the emulator died"
 
 
