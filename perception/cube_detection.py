@@ -100,10 +100,14 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     contours, _ = cv2.findContours(sponge, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     hull = cv2.convexHull(np.vstack(contours))
     cv2.fillConvexPoly(filled, hull, 1)
+    outline = filled.astype(bool)
     filled = cv2.erode(filled, np.ones((5, 5), np.uint8))
     holes = (filled > 0) & (sponge == 0)
+    # Opening drops thin sparse strips along the sponge's outline, which would otherwise join
+    # a cube near the edge into one long non-rectangular region.
+    holes = cv2.morphologyEx(holes.astype(np.uint8), cv2.MORPH_OPEN, np.ones((9, 9), np.uint8))
     border = (filled - cv2.erode(filled, np.ones((5, 5), np.uint8))).astype(bool)
-    hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
+    hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
     best = None
     for k in range(1, hn):
         area = float(hs[k, cv2.CC_STAT_AREA])
@@ -120,12 +124,14 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
         rect_area = rect[1][0] * rect[1][1]
         fill = area / rect_area if rect_area > 0 else 0.0
         # A hole cut by the sponge's outline (cube near the edge, its silhouette reaching the
-        # table) is a clipped rectangle: accept a lower fill, but only with strong contrast.
-        clipped = bool(np.any(mask & border))
-        if fill < (0.55 if clipped else 0.7):
+        # table) is a clipped rectangle: a second chance with a lower fill, but only with
+        # strong contrast; its pose is then fitted only where the sponge is seen.
+        clipped = fill < 0.7
+        if clipped and (fill < 0.55 or not np.any(mask & border)):
             continue
         inside = rate[mask > 0].mean()
-        ring = cv2.dilate(mask, np.ones((9, 9), np.uint8)) - mask
+        # Surroundings inside the sponge's hull only (the table beyond is event-poor too).
+        ring = (cv2.dilate(mask, np.ones((9, 9), np.uint8)) - mask) & filled
         outside = rate[ring > 0].mean() if ring.any() else rate.mean()
         contrast = (outside - inside) / max(outside, 1e-9)
         score = contrast * fill
@@ -140,8 +146,8 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     angle = _hough_angle(mask, rect[2])
     corners = cv2.boxPoints(rect)
     return CubeDetection(True, "", corners, (float(rect[0][0]), float(rect[0][1])), angle,
-                         float(np.clip(score, 0, 1)), mask.astype(bool), area,
-                         filled.astype(bool), clipped)  # fmt: skip
+                         float(np.clip(score, 0, 1)), mask.astype(bool), area, outline,
+                         clipped)  # fmt: skip
 
 
 def _fine_mask(rate: np.ndarray, coarse: np.ndarray, inside: np.ndarray) -> np.ndarray:
@@ -234,6 +240,7 @@ def localise(det: CubeDetection, z_bottom: float, size: float, K: np.ndarray, di
     seen = None
     if det.clipped and det.observable is not None:
         seen = det.observable[y0:y1, x0:x1]
+        tgt = tgt & seen
 
     def iou(p):
         m = silhouette_mask(np.array([p[0], p[1], z]), p[2], size, K, dist, T, shape)[y0:y1, x0:x1]

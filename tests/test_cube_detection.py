@@ -65,3 +65,28 @@ def test_detect_cli_on_a_recording_and_bad_calibration(tmp_path) -> None:
     assert cv2.imread(str(png)).shape == (480, 640, 3)
     proc = run_cli("detect", "--sim", "--trials", "1", "--calib", str(tmp_path / "none.yaml"))
     assert proc.returncode == 2 and "none.yaml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_hole_cut_by_the_sponge_edge_is_found() -> None:
+    """A cube at the sponge's edge: its hole opens onto the (also event-poor) table."""
+    rng = np.random.default_rng(3)
+    h, w = 480, 640
+    rate = np.full((h, w), 0.2)
+    rate[100:380, 120:520] = 5.0  # the sponge
+    box = cv2.boxPoints(((500.0, 240.0), (70.0, 70.0), 45.0))  # a corner beyond the right edge
+    hole = np.zeros((h, w), np.uint8)
+    cv2.fillConvexPoly(hole, np.round(box).astype(np.int32), 1)
+    rate[hole > 0] = 0.3
+    counts = rng.poisson(rate * 2.0)
+    det = detect_cube(counts, 2.0, expected_area_px=4900.0, shape=(h, w))
+    assert det.found, det.reason
+    assert det.observable is not None
+    inside = hole.astype(bool) & det.observable
+    # The found hole covers the part of the cube that is visible against the sponge.
+    assert (det.mask & inside).sum() > 0.8 * inside.sum()
+    # The same hole well inside the sponge is not clipped.
+    rate2 = np.full((h, w), 0.2)
+    rate2[100:380, 120:520] = 5.0
+    rate2[205:275, 300:370] = 0.3
+    det2 = detect_cube(rng.poisson(rate2 * 2.0), 2.0, expected_area_px=4900.0, shape=(h, w))
+    assert det2.found and not det2.clipped
