@@ -90,6 +90,17 @@ class ArmKinematics:
         )
 
 
+def check_workspace(kin: ArmKinematics, q: np.ndarray, cfg: UrRtdeConfig) -> None:
+    """Raise ControllerError when the TCP at joints ``q`` [rad] is outside ``cfg``'s box."""
+    p = kin.poses(q)[1][:3, 3]
+    lo, hi = np.asarray(cfg.workspace_min), np.asarray(cfg.workspace_max)
+    if np.any(p < lo) or np.any(p > hi):
+        raise ControllerError(
+            f"target TCP {np.round(p, 3).tolist()} is outside the workspace box "
+            f"{list(lo)}..{list(hi)}: refused, nothing sent"
+        )
+
+
 class UrRtdeRobot:
     """Args: config, gripper (a :class:`RobotiqSocketGripper` or None), ``execute`` (connect
     the control interface; False = read-only)."""
@@ -232,13 +243,7 @@ class UrRtdeRobot:
 
     def check_workspace(self, q: np.ndarray) -> None:
         """Raise ControllerError when the TCP at joints ``q`` leaves the workspace box."""
-        p = self.kin.poses(q)[1][:3, 3]
-        lo, hi = np.asarray(self.c_cfg.workspace_min), np.asarray(self.c_cfg.workspace_max)
-        if np.any(p < lo) or np.any(p > hi):
-            raise ControllerError(
-                f"target TCP {np.round(p, 3).tolist()} is outside the workspace box "
-                f"{list(lo)}..{list(hi)}: refused, nothing sent"
-            )
+        check_workspace(self.kin, q, self.c_cfg)
 
     # ----------------------------------------------------------------- Robot interface
     def joint_positions(self) -> np.ndarray:

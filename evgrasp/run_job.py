@@ -17,7 +17,6 @@ import time
 import numpy as np
 
 from evgrasp.config import ConfigError, RunConfig, load_config
-from evgrasp.controllers.errors import ControllerError
 from evgrasp.io_utils import log
 
 
@@ -40,12 +39,9 @@ class DryRunRobot:
         return np.round(self.kin.poses(q)[1][:3, 3], 4).tolist()
 
     def _check(self, q) -> None:
-        p = self.kin.poses(q)[1][:3, 3]
-        lo, hi = np.asarray(self.cfg.workspace_min), np.asarray(self.cfg.workspace_max)
-        if np.any(p < lo) or np.any(p > hi):
-            raise ControllerError(
-                f"planned TCP {np.round(p, 3).tolist()} is outside the workspace box: refused"
-            )
+        from evgrasp.controllers.ur_rtde_robot import check_workspace
+
+        check_workspace(self.kin, q, self.cfg)
 
     def _end_servo(self) -> None:
         if self._servo is not None:
