@@ -50,7 +50,8 @@ class UrRtdeConfig:
             kicking thread for ~0.1 s (GIL), so 10 Hz would trip without any fault.
         stall_timeout_s: Fault when the RTDE timestamp has not advanced for this long.
         heartbeat_timeout_s: The watchdog is kicked only while the program called the
-            robot within this time.
+            robot within this time (10 s: an emulated 2 s accumulation plus perception can
+            take several seconds on a loaded machine without touching the robot).
         workspace_min: Lower corner (x, y, z) of the allowed TCP box.
         workspace_max: Upper corner of the allowed TCP box.
         armed: Must be true (with ``--execute``) for anything that moves the arm to be sent.
@@ -64,7 +65,7 @@ class UrRtdeConfig:
     servo_gain: float = 300.0
     watchdog_hz: float = 2.0
     stall_timeout_s: float = 0.5
-    heartbeat_timeout_s: float = 2.0
+    heartbeat_timeout_s: float = 10.0
     workspace_min: tuple[float, float, float] = (-0.6, 0.15, 0.0)
     workspace_max: tuple[float, float, float] = (0.6, 0.85, 0.8)
     armed: bool = False
@@ -143,8 +144,8 @@ class UrRtdeRobot:
 
     def _start_heartbeat(self) -> None:
         """Kick the watchdog at 4x its rate while the policy is alive: the kicks stop when no
-        robot method was called for ``heartbeat_timeout_s`` (a hung or dead program), and
-        the controller then stops the arm within 1 / watchdog_hz."""
+        robot method was called for ``heartbeat_timeout_s`` (a hung program; a dead one stops
+        them at once), and the controller then stops the arm within 1 / watchdog_hz."""
         self._alive = time.monotonic()
         self._beat = threading.Event()
 

@@ -130,9 +130,13 @@ def _start_run(config: Path) -> subprocess.Popen:
                             cwd=TMP)  # fmt: skip
 
 
-def _wait_for_servo(em: Emulator, n: int = 200, timeout: float = 60) -> None:
+def _wait_for_servo(em: Emulator, run: subprocess.Popen, n: int = 200,
+                    timeout: float = 120) -> None:  # fmt: skip
     t_end = time.monotonic() + timeout
     while em.status()["commands"].get("servoJ", 0) < n:
+        if run.poll() is not None:
+            out, err = run.communicate()
+            pytest.fail(f"the run ended before servoing: {out[-500:]} {err[-500:]}")
         assert time.monotonic() < t_end, "the run never started servoing"
         time.sleep(0.05)
 
@@ -140,7 +144,7 @@ def _wait_for_servo(em: Emulator, n: int = 200, timeout: float = 60) -> None:
 def test_protective_stop_aborts_within_100ms_and_sends_nothing_more(emulator, tmp_path):
     run = _start_run(_config(tmp_path, emulator.host))
     try:
-        _wait_for_servo(emulator)
+        _wait_for_servo(emulator, run)
         assert emulator.ask("evgrasp fault protective_stop") == "ok"
         out, _ = run.communicate(timeout=30)
     finally:
@@ -158,7 +162,7 @@ def test_emulator_killed_mid_move_gives_a_clear_error_within_3s(tmp_path):
     em = Emulator()
     run = _start_run(_config(tmp_path, em.host))
     try:
-        _wait_for_servo(em)
+        _wait_for_servo(em, run)
         em.proc.kill()
         t0 = time.monotonic()
         out, _ = run.communicate(timeout=30)
@@ -176,7 +180,7 @@ def test_emulator_killed_mid_move_gives_a_clear_error_within_3s(tmp_path):
 def test_stalled_stream_is_a_fault(emulator, tmp_path):
     run = _start_run(_config(tmp_path, emulator.host))
     try:
-        _wait_for_servo(emulator)
+        _wait_for_servo(emulator, run)
         emulator.ask("evgrasp fault stall 1.5")
         out, _ = run.communicate(timeout=30)
     finally:
