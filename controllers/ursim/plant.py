@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import mujoco
@@ -89,7 +90,7 @@ class UrPlant:
         self.mode = "hold"
         self.q_target = self.robot.joint_positions()
         self.qd_target = np.zeros(6)
-        self._traj: list[np.ndarray] = []
+        self._traj: deque[np.ndarray] = deque()
         self._speed = np.zeros(6)
         self._speed_acc = 1.4
         self.gripper = GripperState()
@@ -129,7 +130,7 @@ class UrPlant:
                     s = 0.5 * accel * t_acc**2 + v * (t - t_acc)
                 f = 1.0 if dist == 0 else min(max(s / dist, 0.0), 1.0)
                 traj.append(q0 + f * (q1 - q0))
-            self._traj, self.mode = traj, "move"
+            self._traj, self.mode = deque(traj), "move"
 
     def move_linear(self, pose: list[float], speed: float, accel: float) -> bool:
         """Plan a moveL of the flange (TCP offset 0) with the IK controller; False if it fails."""
@@ -144,7 +145,7 @@ class UrPlant:
             traj = [ik.step(T) for T in cartesian_path(ik.tcp_pose(), goal, speed, accel, self.dt)]
             if np.linalg.norm(ik.tcp_pose()[:3, 3] - goal[:3, 3]) > 0.002:
                 return False
-            self._traj, self.mode = traj, "move"
+            self._traj, self.mode = deque(traj), "move"
             return True
 
     def speed_joints(self, qd: np.ndarray, accel: float) -> None:
@@ -239,7 +240,7 @@ class UrPlant:
             self.q_target = q_prev + np.clip(self._servo_goal - q_prev, -step, step)
         elif self.mode == "move":
             if self._traj:
-                self.q_target = self._traj.pop(0)
+                self.q_target = self._traj.popleft()
             else:
                 self.mode = "hold"
         elif self.mode in ("speed", "stopping"):

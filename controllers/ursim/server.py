@@ -12,7 +12,8 @@ the command id arrives in ``input_int_register_0`` and arguments in
 Emulator-only dashboard commands (for tests and rehearsals), one line each:
 ``evgrasp status`` (one JSON line: command counts, cube lift, stop latency),
 ``evgrasp fault protective_stop``, ``evgrasp fault stall SECONDS`` (RTDE streams pause),
-``evgrasp fault drop`` (close every client connection).
+``evgrasp fault drop`` (close every client connection). ``EVGRASP_URSIM_DEBUG=1`` logs every
+RTDE setup package and non-servo command to stderr.
 """
 
 from __future__ import annotations
