@@ -14,14 +14,15 @@ import mujoco
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
+from evgrasp.controllers.sim_robot import static_view
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
-    SPONGE_SIZE,
     SceneOptions,
     apply_options,
     arm_qpos_indices,
     build_scene,
+    cube_lift,
 )
 
 
@@ -44,9 +45,7 @@ class SceneTwin:
 
     def cube_lift(self) -> float:
         """Cube bottom above the sponge top in [m] (this model's own physics state)."""
-        z = float(self.data.body("cube").xpos[2])
-        top = float(self.model.body("sponge").pos[2] + SPONGE_SIZE[2] / 2)
-        return z - self.options.cube_size / 2 - top
+        return cube_lift(self.model, self.data)
 
     def close(self) -> None:
         self.renderer.close()
@@ -63,9 +62,7 @@ class TwinEventSource:
 
     def accumulate(self, window_s: float) -> np.ndarray:
         data = self.twin.pose(self.robot.joint_positions())
-        rad = self.twin.renderer.radiance(data)
-        self.em.reset(rad)
-        counts = self.em.accumulate_static(rad, window_s)
+        counts = static_view(self.em, self.twin.renderer, data, window_s)
         self.robot.hold(window_s)
         return counts
 

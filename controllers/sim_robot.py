@@ -57,6 +57,14 @@ class MujocoRobot:
     def flange_pose(self) -> np.ndarray:
         return site_pose_world(self.model, self.data, "flange")
 
+    def place(self, q: np.ndarray) -> None:
+        """Put the arm at ``q`` [rad] at rest, servo reference included (episode resets)."""
+        q = np.asarray(q, dtype=float)
+        self.data.qpos[self._qa] = q
+        self.data.qvel[self._va] = 0.0
+        self.data.ctrl[self._act] = q
+        self._q_prev = q.copy()
+
     def servo_joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
@@ -144,11 +152,17 @@ class MujocoEventSource:
 
     def accumulate(self, window_s: float) -> np.ndarray:
         mujoco.mj_forward(self.robot.model, self.robot.data)
-        rad = self.renderer.radiance(self.robot.data, self.camera)
-        self.em.reset(rad)
-        counts = self.em.accumulate_static(rad, window_s)
+        counts = static_view(self.em, self.renderer, self.robot.data, window_s, self.camera)
         self.robot.hold(window_s)
         return counts
+
+
+def static_view(em: EventEmulator, renderer: SceneRenderer, data: mujoco.MjData,
+                window_s: float, camera: str = "event_camera") -> np.ndarray:  # fmt: skip
+    """ON/OFF counts of the static view of ``camera`` over ``window_s`` [s]. (2, H, W)."""
+    rad = renderer.radiance(data, camera)
+    em.reset(rad)
+    return em.accumulate_static(rad, window_s)
 
 
 class MujocoDepthSource:

@@ -116,7 +116,6 @@ class UrRtdeRobot:
         self.gripper_dev = gripper
         self.fault: str | None = None
         self._link_lost = False
-        self.sent: list[str] = []
         self._ctrl = None
         self._lock = threading.RLock()  # one caller of the control interface at a time
         self._beat: threading.Event | None = None
@@ -216,14 +215,9 @@ class UrRtdeRobot:
         c = self._ctrl
         if self._beat is not None:
             self._beat.set()
-        for name, call in (
-            ("servoStop", c.servoStop),
-            ("stopJ", lambda: c.stopJ(2.0)),
-            ("stopScript", c.stopScript),
-        ):
+        for call in (c.servoStop, lambda: c.stopJ(2.0), c.stopScript):
             try:
                 call()
-                self.sent.append(name)
             except RuntimeError:
                 break
 
@@ -289,7 +283,6 @@ class UrRtdeRobot:
                 ok = c.moveJ(q.tolist(), speed, accel, True)
         except RuntimeError as exc:
             self._on_fault(f"moveJ failed (robot connection lost?): {exc}", link_lost=True)
-        self.sent.append("moveJ")
         if not ok:
             self._on_fault("the controller refused moveJ")
         deadline = time.monotonic() + dist / speed + speed / accel + 3.0

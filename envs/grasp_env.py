@@ -55,7 +55,10 @@ from evgrasp.envs.scene import (
     arm_dof_indices,
     arm_qpos_indices,
     build_scene,
+    cube_lift,
+    sponge_top_world,
 )
+from evgrasp.perception.events.types import empty_events
 
 MAX_JOINT_VEL = 10.0
 """Bound of the ``joint_vel`` observation in [rad/s]."""
@@ -199,7 +202,7 @@ class TransparentCubeGraspEnv(gym.Env):
         self._finger = self.model.joint("left_finger_joint").qposadr[0]
         self._cube_adr = self.model.joint("cube_joint").qposadr[0]
         self._sponge_xy = self.model.body("sponge").pos[:2].copy()
-        self._sponge_top = float(self.model.body("sponge").pos[2] + SPONGE_SIZE[2] / 2)
+        self._sponge_top = sponge_top_world(self.model)
         self._q0 = self._initial_q()
         self._T_tcp_flange = self._tcp_to_flange()
         self._renderer: SceneRenderer | None = None
@@ -292,9 +295,7 @@ class TransparentCubeGraspEnv(gym.Env):
             opts = sample_scene(rng, SceneOptions(cube_size=self.config.cube_size),
                                 self.config.randomization)  # fmt: skip
         apply_options(self.model, self.data, opts)
-        self.data.qpos[self._qa] = self._q0
-        self.data.ctrl[self.robot._act] = self._q0
-        self.robot._q_prev = self._q0.copy()
+        self.robot.place(self._q0)
         self.robot.set_gripper(0)
         mujoco.mj_forward(self.model, self.data)
         # Let the cube sink into the soft sponge contact (0.6 s: then it creeps < 1 um per
@@ -405,14 +406,8 @@ class TransparentCubeGraspEnv(gym.Env):
         else:
             duration = t - self.emulator.t
             chunks = list(self.emulator.static(self._radiance, duration))
-            events = np.concatenate(chunks) if chunks else np.zeros(0, self._window_dtype())
+            events = np.concatenate(chunks) if chunks else empty_events()
         self._window.add(events, t)
-
-    @staticmethod
-    def _window_dtype():
-        from evgrasp.perception.events.types import EVENT_DTYPE
-
-        return EVENT_DTYPE
 
     def _depth(self) -> np.ndarray:
         return np.minimum(self._depth_frame.measure(self._depth_rng), np.float32(MAX_DEPTH))
@@ -428,9 +423,8 @@ class TransparentCubeGraspEnv(gym.Env):
             # The geom on the other side of each contact with the cube.
             other = np.concatenate([g[g[:, 0] == cube, 1], g[g[:, 1] == cube, 0]])
             n_pads = int(self._pads[0] in other) + int(self._pads[1] in other)
-        cube_xyz = d.qpos[self._cube_adr : self._cube_adr + 3]
-        lift = float(cube_xyz[2]) - self.config.cube_size / 2 - self._sponge_top
-        dist = float(np.linalg.norm(d.site_xpos[self._tcp_site] - cube_xyz))
+        lift = cube_lift(self.model, d)
+        dist = float(np.linalg.norm(d.site_xpos[self._tcp_site] - d.body("cube").xpos))
         if n_pads == 2:
             phase = "lifted" if lift > 0.005 else "grasped"
         else:

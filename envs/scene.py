@@ -244,6 +244,17 @@ def reset_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_forward(model, data)
 
 
+def sponge_top_world(model: mujoco.MjModel) -> float:
+    """Height of the sponge's top face in the base frame, in [m]."""
+    return float(model.body("sponge").pos[2] + SPONGE_SIZE[2] / 2)
+
+
+def cube_lift(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Height of the cube's bottom above the sponge's top face, in [m] (0 when resting)."""
+    half = float(model.geom("cube").size[0])
+    return float(data.body("cube").xpos[2]) - half - sponge_top_world(model)
+
+
 def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -> None:
     """Randomize a compiled scene in place (no recompile): cube pose, sponge shade and lights.
 

@@ -22,7 +22,14 @@ from evgrasp.detect_job import annotate, observation_pose
 from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.envs.scene import HOME_Q, SPONGE_SIZE, SceneOptions, build_scene, reset_home
+from evgrasp.envs.scene import (
+    HOME_Q,
+    SPONGE_SIZE,
+    SceneOptions,
+    build_scene,
+    cube_lift,
+    reset_home,
+)
 from evgrasp.io_utils import log
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
@@ -155,8 +162,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     t0_wall, t0_sim = time.perf_counter(), data.time
     result = policy.run()
     wall, sim = time.perf_counter() - t0_wall, data.time - t0_sim
-    cube_z = float(data.body("cube").xpos[2]) if opts.include_cube else 0.0
-    lifted = cube_z - opts.cube_size / 2 - SPONGE_SIZE[2]
+    lifted = cube_lift(model, data) if opts.include_cube else -opts.cube_size
     success = bool(result.success and lifted >= 0.1)
     out = {"seed": seed, "success": success, "phase": result.phase, "reason": result.reason or
            ("" if success else f"cube only {lifted * 1e3:.0f} mm above the sponge"),

@@ -94,7 +94,7 @@ class DryRunRobot:
         self._end_servo()
 
 
-def _perception(cfg: RunConfig, model):
+def _perception(cfg: RunConfig, model, cube_size: float):
     """CubePerception from the calibration file (intrinsics + hand-eye) or the model's truth."""
     from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
     from evgrasp.envs.scene import SPONGE_SIZE
@@ -117,7 +117,7 @@ def _perception(cfg: RunConfig, model):
         di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
     )
     return CubePerception(
-        CameraModel(K, dist, T_fc, (p.height, p.width)), dcam, 0.05, SPONGE_SIZE[2]
+        CameraModel(K, dist, T_fc, (p.height, p.width)), dcam, cube_size, SPONGE_SIZE[2]
     )
 
 
@@ -174,7 +174,7 @@ def run_configured(cfg: RunConfig, execute: bool) -> dict:
     model = twin.model
     observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
     ik = IKController()
-    perception = _perception(cfg, model)
+    perception = _perception(cfg, model, twin.options.cube_size)
     policy_cfg = PolicyConfig(
         window_s=cfg.event.window_s,
         workspace_min=cfg.robot.workspace_min,

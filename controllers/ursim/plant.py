@@ -23,11 +23,11 @@ from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.scene import (
     HOME_Q,
-    SPONGE_SIZE,
     SceneOptions,
     apply_options,
     arm_qpos_indices,
     build_scene,
+    cube_lift,
 )
 
 MAX_JOINT_SPEED = math.pi
@@ -276,12 +276,7 @@ class UrPlant:
 
     def cube_lift(self) -> float:
         """Cube bottom above the sponge top in [m]."""
-        z = float(self.data.body("cube").xpos[2])
-        return (
-            z
-            - self.options.cube_size / 2
-            - float(self.model.body("sponge").pos[2] + SPONGE_SIZE[2] / 2)
-        )
+        return cube_lift(self.model, self.data)
 
     # ------------------------------------------------------------------ kinematics
     def forward_kinematics(self, q: list[float]) -> list[float]:

@@ -27,7 +27,6 @@ import struct
 import threading
 import time
 from collections import Counter
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,14 +83,6 @@ def check_loopback(host: str) -> str:
     return host
 
 
-@dataclass
-class CommandRecord:
-    t: float
-    id: int
-    name: str
-    accepted: bool
-
-
 class UrSimServer:
     """The emulator: one plant, one listener thread per port, one thread per connection.
 
@@ -105,7 +96,10 @@ class UrSimServer:
         self.host = check_loopback(host)
         self.plant = UrPlant(seed)
         self.log = log or (lambda line: None)
-        self.commands: list[CommandRecord] = []
+        # Counters only: servoJ arrives at 500 Hz, a record per command would grow without end.
+        self.accepted: Counter[str] = Counter()
+        self.motion_commands = 0
+        self.rejected = 0
         self.regs_out = {f"output_int_register_{i}": 0 for i in range(48)}
         self.regs_out.update({f"output_double_register_{i}": 0.0 for i in range(48)})
         self.program_running = False
@@ -197,11 +191,10 @@ class UrSimServer:
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict:
-        counts = Counter(c.name for c in self.commands if c.accepted)
         return {
-            "motion_commands": sum(1 for c in self.commands if c.accepted and c.id in MOTION),
-            "commands": dict(counts),
-            "rejected": sum(1 for c in self.commands if not c.accepted),
+            "motion_commands": self.motion_commands,
+            "commands": dict(self.accepted),
+            "rejected": self.rejected,
             "cube_lift_m": self.plant.cube_lift(),
             "q": self.plant.state["actual_q"],
             "protective_stop": self.plant.protective_stop,
@@ -379,7 +372,11 @@ class UrSimServer:
 
     def _record(self, cmd: int, accepted: bool) -> None:
         now = time.monotonic()
-        self.commands.append(CommandRecord(now, cmd, NAMES.get(cmd, f"cmd{cmd}"), accepted))
+        if accepted:
+            self.accepted[NAMES.get(cmd, f"cmd{cmd}")] += 1
+            self.motion_commands += cmd in MOTION
+        else:
+            self.rejected += 1
         if self.stop_latency_ms is not None and cmd not in STOPS:
             self.after_stop += 1
         if cmd in STOPS and self.fault_time is not None and self.stop_latency_ms is None:
