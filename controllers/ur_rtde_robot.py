@@ -29,6 +29,7 @@ from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.scene import ARM_JOINTS, arm_qpos_indices
 
 PROTECTIVE_STOP_BIT = 2
+PROGRAM_RUNNING = 1 << 1  # robot_status_bits
 EMERGENCY_STOP_BITS = (5, 6, 7)  # system / robot / (any) emergency stop
 FAULT_BITS = (8, 9, 10)  # violation, fault, stopped due to safety
 
@@ -193,6 +194,10 @@ class UrRtdeRobot:
                     problem = "emergency stop on the robot"
                 elif any(bits & (1 << b) for b in FAULT_BITS):
                     problem = f"robot safety fault (safety status bits {bits:#x})"
+                elif self._ctrl is not None and not self._recv.getRobotStatus() & PROGRAM_RUNNING:
+                    # The controller stopped the control script (watchdog, dashboard stop, ...):
+                    # further commands would go nowhere.
+                    problem = "the control script is no longer running on the robot"
         except RuntimeError as exc:
             problem, lost = f"robot communication failed: {exc}", True
         if problem is not None:
@@ -209,13 +214,17 @@ class UrRtdeRobot:
             self._stop_now()
         raise RobotFault(problem)
 
-    def _stop_now(self) -> None:
+    def _stop_now(self, end_script: bool = True) -> None:
+        """servoStop + stopJ; with ``end_script`` also stop the heartbeat and the script."""
         if self._ctrl is None:
             return
         c = self._ctrl
-        if self._beat is not None:
-            self._beat.set()
-        for call in (c.servoStop, lambda: c.stopJ(2.0), c.stopScript):
+        calls = [c.servoStop, lambda: c.stopJ(2.0)]
+        if end_script:
+            if self._beat is not None:
+                self._beat.set()
+            calls.append(c.stopScript)
+        for call in calls:
             try:
                 call()
             except RuntimeError:
@@ -316,8 +325,10 @@ class UrRtdeRobot:
             self.servo_joints(self._q_cmd)
 
     def stop(self) -> None:
+        """Stop the motion; the session (script, watchdog) stays up for what follows."""
         if self.fault is None:
-            self._stop_now()
+            with self._lock:
+                self._stop_now(end_script=False)
 
     def close(self) -> None:
         """Stop the script and disconnect (safe to call twice)."""

@@ -136,7 +136,9 @@ def _wait_for_servo(em: Emulator, run: subprocess.Popen, n: int = 200,
     while em.status()["commands"].get("servoJ", 0) < n:
         if run.poll() is not None:
             out, err = run.communicate()
-            pytest.fail(f"the run ended before servoing: {out[-500:]} {err[-500:]}")
+            em.stop()
+            log = em.proc.stderr.read()[-800:]
+            pytest.fail(f"the run ended before servoing: {out[-500:]} {err[-500:]} emulator: {log}")
         assert time.monotonic() < t_end, "the run never started servoing"
         time.sleep(0.05)
 
