@@ -29,7 +29,6 @@ from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.scene import ARM_JOINTS, arm_qpos_indices
 
 PROTECTIVE_STOP_BIT = 2
-PROGRAM_RUNNING = 1 << 1  # robot_status_bits
 EMERGENCY_STOP_BITS = (5, 6, 7)  # system / robot / (any) emergency stop
 FAULT_BITS = (8, 9, 10)  # violation, fault, stopped due to safety
 
@@ -194,10 +193,6 @@ class UrRtdeRobot:
                     problem = "emergency stop on the robot"
                 elif any(bits & (1 << b) for b in FAULT_BITS):
                     problem = f"robot safety fault (safety status bits {bits:#x})"
-                elif self._ctrl is not None and not self._recv.getRobotStatus() & PROGRAM_RUNNING:
-                    # The controller stopped the control script (watchdog, dashboard stop, ...):
-                    # further commands would go nowhere.
-                    problem = "the control script is no longer running on the robot"
         except RuntimeError as exc:
             problem, lost = f"robot communication failed: {exc}", True
         if problem is not None:
