@@ -322,8 +322,7 @@ class UrRtdeRobot:
     def stop(self) -> None:
         """Stop the motion; the session (script, watchdog) stays up for what follows."""
         if self.fault is None:
-            with self._lock:
-                self._stop_now(end_script=False)
+            self._stop_now(end_script=False)
 
     def close(self) -> None:
         """Stop the script and disconnect (safe to call twice)."""

@@ -68,6 +68,8 @@ MOTION = {1, 2, 3, 4, 9, 10, 11, 12, 24, 45}
 """Command ids that move the arm."""
 STOPS = {15, 16, 33, 34, 255}
 REALTIME = {9, 10, 11, 12, 24}
+WATCHDOG_SLACK_S = 1.0
+"""Extra time the emulator allows past 1 / watchdog frequency before it stops the script."""
 
 
 def check_loopback(host: str) -> str:
@@ -395,10 +397,12 @@ class UrSimServer:
                 if done or p.protective_stop:
                     self.busy = None
                     self.regs_out["output_int_register_0"] = 2
+            # 1 s of slack over the client's period: this Python emulator's own threads can
+            # lag that much on a loaded machine, and a false expiry stops a healthy client.
             if (
                 self.watchdog_hz > 0
                 and self.program_running
-                and time.monotonic() - self.last_kick > 1.0 / self.watchdog_hz
+                and time.monotonic() - self.last_kick > 1.0 / self.watchdog_hz + WATCHDOG_SLACK_S
             ):
                 self.log("watchdog expired: stopping the program")
                 p.stop()
