@@ -136,3 +136,39 @@ def place_board(model: mujoco.MjModel, data: mujoco.MjData, T_cam_board: np.ndar
     data.mocap_pos[mid] = p
     data.mocap_quat[mid] = quat
     mujoco.mj_forward(model, data)
+
+
+def board_radiance_levels(radiance: np.ndarray, T_cam_board: np.ndarray, board: Board,
+                          K: np.ndarray, supersample: int = 1) -> tuple[float, float]:  # fmt: skip
+    """Median radiance of the board's black and of its white squares in one pinhole render.
+
+    The simulated stand-in for holding a sheet of the board's ink and of its paper in front of
+    the camera under the same light (the two flat-field surfaces).
+
+    Args:
+        radiance: Pinhole render, (s H, s W, 3) or (s H, s W).
+        T_cam_board: Board pose in the OpenCV camera frame. (4, 4).
+        K: Pinhole camera matrix at the sensor resolution. (3, 3).
+        supersample: The render's supersampling factor s.
+    """
+    import cv2
+
+    gray = radiance.mean(axis=2) if radiance.ndim == 3 else radiance
+    s = supersample
+    ex = (board.squares[0] - 2) * board.square_size / 2
+    ey = (board.squares[1] - 2) * board.square_size / 2
+    pts = np.array([[-ex, -ey, 0], [ex, -ey, 0], [ex, ey, 0], [-ex, ey, 0]]) @ T_cam_board[:3, :3].T
+    pts = pts + T_cam_board[:3, 3]
+    uv = (pts @ K.T)[:, :2] / pts[:, 2:3]
+    uv_fine = s * (uv + 0.5) - 0.5
+    mask = np.zeros(gray.shape, np.uint8)
+    cv2.fillConvexPoly(mask, np.round(uv_fine).astype(np.int32), 1)
+    vals = gray[mask.astype(bool)]
+    if vals.size < 100:
+        raise SceneError("the board is not in view of this render")
+    # Squares are half black, half white: split at the middle of the two populations.
+    lo, hi = np.percentile(vals, [5, 95])
+    if hi <= 1.5 * lo:
+        raise SceneError("the board shows no black-white contrast in this render")
+    thr = 0.5 * (lo + hi)
+    return float(np.median(vals[vals < thr])), float(np.median(vals[vals >= thr]))

@@ -88,12 +88,22 @@ class SceneRenderer:
         r.update_scene(data, camera)
         return r.render()
 
-    def radiance(self, data: mujoco.MjData, camera: str = "event_camera") -> np.ndarray:
-        """Linear radiance in [0, 1] seen by ``camera``. Shape (H, W, 3), float32.
+    def radiance(
+        self, data: mujoco.MjData, camera: str = "event_camera", supersample: int = 1
+    ) -> np.ndarray:
+        """Linear radiance in [0, 1] seen by ``camera``. Shape (s H, s W, 3), float32.
 
         1.0 is what a white Lambertian surface facing a unit-intensity light renders.
+        ``supersample`` = s renders s times the camera's resolution (same intrinsics), for the
+        emulator to integrate over each pixel's area.
         """
-        r = self._renderer(camera, None)
+        if not isinstance(supersample, int) or supersample < 1:
+            raise SceneError(f"supersample must be a positive integer, got {supersample!r}")
+        size = None
+        if supersample > 1:
+            intr = camera_intrinsics(self.model, camera)
+            size = (supersample * intr.height, supersample * intr.width)
+        r = self._renderer(camera, size)
         r.update_scene(data, camera)
         flags = r.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows

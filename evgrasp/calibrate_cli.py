@@ -10,7 +10,22 @@ def register(sub) -> None:
     p.add_argument("--sim", action="store_true", help="simulated captures with ground truth")
     p.add_argument("--hand-eye", action="store_true", help="eye-in-hand camera-to-flange")
     p.add_argument("--recordings", nargs="+", help="event files (or folders), one per pose")
-    p.add_argument("--flat", help="optional recording of a uniform surface (flat field)")
+    p.add_argument(
+        "--flat-dark",
+        help="flat field: a recording of a uniform black surface "
+        "(the board's ink), with --flat-bright",
+    )
+    p.add_argument(
+        "--flat-bright",
+        help="flat field: a recording of a uniform white surface (the board's paper)",
+    )
+    p.add_argument(
+        "--flat-seconds",
+        type=float,
+        default=120.0,  # evgrasp.calibration_job.FLAT_SECONDS
+        help="--sim: accumulation of each flat-field capture [s]",
+    )
+    p.add_argument("--no-flat", action="store_true", help="--sim: calibrate without a flat field")
     p.add_argument("--poses", type=int, help="simulated poses (50 intrinsic, 12 hand-eye)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--accumulate", type=float, default=20.0, help="seconds per view")
@@ -19,6 +34,7 @@ def register(sub) -> None:
     p.add_argument("--squares-y", type=int, default=7)
     p.add_argument("--square-size", type=float, default=0.075, help="[m]")
     p.add_argument("--out", help="OpenCV YAML (a ROS camera_info YAML is written beside it)")
+    p.add_argument("--images", help="write each view's event frame with its corners as PNG here")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cli._lazy("evgrasp.calibration_job", "cmd_calibrate"))

@@ -16,10 +16,11 @@ import math
 import mujoco
 import numpy as np
 
+from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
-from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom
-from evgrasp.envs.cameras import camera_to_flange, site_pose_world
+from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom, board_radiance_levels
+from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
 from evgrasp.perception.board_detection import BoardSpec
@@ -27,7 +28,6 @@ from evgrasp.perception.calibration import (
     Intrinsics,
     board_pose,
     detect_views,
-    flat_field,
     hand_eye,
     pose_error,
 )
@@ -83,7 +83,9 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
                                     em.preset.k1, em.preset.k2)  # fmt: skip
     board = BoardSpec(HAND_EYE_BOARD.squares, HAND_EYE_BOARD.square_size)
     renderer = SceneRenderer(model)
-    frames, flanges, q = [], [], HOME_Q.copy()
+    T_world_board = np.eye(4)
+    T_world_board[:3, 3] = BOARD_CENTRE
+    frames, flanges, levels, q = [], [], [], HOME_Q.copy()
     try:
         with Progress(n, "hand-eye", enabled=not quiet) as bar:
             for T_cam in _camera_targets(rng, 4 * n):
@@ -95,17 +97,20 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
                     continue
                 data.qpos[qa] = q
                 mujoco.mj_forward(model, data)
-                rad = renderer.radiance(data)
+                rad = renderer.radiance(data, supersample=SUPERSAMPLE)
+                T_cam_board = np.linalg.inv(camera_pose_world(model, data, "event_camera"))
+                levels.append(board_radiance_levels(
+                    rad, T_cam_board @ T_world_board, HAND_EYE_BOARD, em.preset.K, SUPERSAMPLE
+                ))  # fmt: skip
                 em.reset(rad)
                 frames.append(em.accumulate_static(rad, accumulate))
                 flanges.append(site_pose_world(model, data, "flange"))
                 bar.update(1)
     finally:
         renderer.close()
-    flat_img = np.full((em.preset.height, em.preset.width), 0.03, np.float32)
-    em.reset(flat_img)
-    flat = flat_field(em.accumulate_static(flat_img, accumulate))
-    dets = detect_views(frames, board, "extra", flat)
+    dark, bright = np.median(np.array(levels), axis=0)
+    flat = simulate_flat_field(em, float(dark), float(bright))
+    dets = detect_views(frames, board, "extra", flat, [accumulate] * len(frames))
     pairs = [(F, board_pose(d, board, intr)) for F, d in zip(flanges, dets, strict=True) if d.found]
     # The 8 x 6 inner-corner grid is symmetric under a half turn: keep one orientation
     # (board x axis pointing along the image x axis).

@@ -13,17 +13,23 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from evgrasp.envs.calibration_scenes import Board, intrinsic_scene, place_board, sample_board_pose
+from evgrasp.envs.calibration_scenes import (
+    Board,
+    board_radiance_levels,
+    intrinsic_scene,
+    place_board,
+    sample_board_pose,
+)
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.io_utils import log
+from evgrasp.io_utils import log, write_png
 from evgrasp.perception.board_detection import MODES, BoardSpec
 from evgrasp.perception.calibration import (
     CalibrationResult,
+    FlatField,
     Intrinsics,
     calibrate_groups,
     calibrate_views,
     detect_views,
-    flat_field,
 )
 from evgrasp.perception.calibration_io import write_opencv_yaml, write_ros_camera_info
 from evgrasp.perception.errors import PerceptionError
@@ -31,8 +37,11 @@ from evgrasp.perception.events import EventEmulator
 from evgrasp.progress import Progress
 
 EVENT_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".npz")
-FLAT_RADIANCE = 0.03
-"""Uniform radiance of the simulated flat-field capture (a dark, even wall)."""
+SUPERSAMPLE = 2
+"""Calibration renders are 2x supersampled and integrated over each pixel's area."""
+FLAT_SECONDS = 120.0
+"""Default accumulation of each flat-field capture [s] (long: a flat's own shot noise adds to
+every view's)."""
 
 
 def truth_intrinsics(em: EventEmulator) -> Intrinsics:
@@ -40,14 +49,27 @@ def truth_intrinsics(em: EventEmulator) -> Intrinsics:
     return Intrinsics(p.fx, p.fy, p.cx, p.cy, 0.0, p.k1, p.k2)
 
 
+def simulate_flat_field(em: EventEmulator, dark: float, bright: float,
+                        seconds: float = FLAT_SECONDS) -> FlatField:  # fmt: skip
+    """Two static captures of uniform surfaces of radiance ``dark`` and ``bright``."""
+    counts = []
+    for level in (dark, bright):
+        img = np.full(em.shape, level, np.float32)
+        em.reset(img)
+        counts.append(em.accumulate_static(img, seconds))
+    return FlatField.from_counts(counts[0], counts[1], seconds, seconds)
+
+
 def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Board,
                                 raw_dir: Path | None = None, quiet: bool = False,
-                                events: bool = False):  # fmt: skip
-    """Count frames of ``n`` random static board views (and a flat field), one sensor.
+                                events: bool = False,
+                                flat_seconds: float = FLAT_SECONDS):  # fmt: skip
+    """Count frames of ``n`` random static board views, and a flat field, one sensor.
 
-    With ``raw_dir`` each view's events are written there as EVT 2.0 RAW and the paths are
-    returned instead of frames; ``events=True`` accumulates the same event stream in memory
-    (for comparing with the files).
+    Returns ``(frames, flat, truth)``. With ``raw_dir`` each view's events are written there as
+    EVT 2.0 RAW and the paths are returned instead of frames; ``events=True`` accumulates the
+    same event stream in memory (for comparing with the files). The flat field's surfaces have
+    the radiance of the board's own ink and paper in this light.
     """
     model = intrinsic_scene(board)
     data = mujoco.MjData(model)
@@ -55,12 +77,14 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
     renderer = SceneRenderer(model)
     rng = np.random.default_rng(seed)
     em = EventEmulator(seed=seed)
-    frames = []
+    frames, levels = [], []
     try:
         with Progress(n, "capture", enabled=not quiet) as bar:
             for i in range(n):
-                place_board(model, data, sample_board_pose(rng, model, board))
-                rad = renderer.radiance(data)
+                T = sample_board_pose(rng, model, board)
+                place_board(model, data, T)
+                rad = renderer.radiance(data, supersample=SUPERSAMPLE)
+                levels.append(board_radiance_levels(rad, T, board, em.preset.K, SUPERSAMPLE))
                 em.reset(rad)
                 if events:
                     from evgrasp.perception.events.accumulate import count_frames
@@ -81,9 +105,8 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
                 bar.update(1)
     finally:
         renderer.close()
-    flat_img = np.full((em.preset.height, em.preset.width), FLAT_RADIANCE, np.float32)
-    em.reset(flat_img)
-    flat = em.accumulate_static(flat_img, accumulate)
+    dark, bright = np.median(np.array(levels), axis=0)
+    flat = simulate_flat_field(em, float(dark), float(bright), flat_seconds)
     return frames, flat, truth_intrinsics(em)
 
 
@@ -100,37 +123,98 @@ def _result_dict(res: CalibrationResult, truth: Intrinsics | None) -> dict:
     return out
 
 
-def calibrate_frames(frames: list, flat: np.ndarray | None, board: BoardSpec,
-                     size: tuple[int, int], truth: Intrinsics | None) -> dict:  # fmt: skip
-    """Detection in all three modes, calibration on the ``extra`` detections, groups."""
-    dets = {m: detect_views(frames, board, m, flat if m == "extra" else None) for m in MODES}
+def calibrate_frames(frames: list, flat: FlatField | None, board: BoardSpec,
+                     size: tuple[int, int], truth: Intrinsics | None,
+                     durations: list[float] | None = None) -> dict:  # fmt: skip
+    """Detection in all three modes, calibration on the ``extra`` detections, groups.
+
+    ``durations``: accumulation time of each frame [s], needed with a flat field.
+    """
+    dets = {m: detect_views(frames, board, m, fit=False) for m in MODES if m != "extra"}
+    dets["extra"] = detect_views(frames, board, "extra", flat, durations)
     rate = {m: sum(d.found for d in dets[m]) / len(frames) for m in MODES}
     res = calibrate_views(dets["extra"], board, size)
     out = _result_dict(res, truth)
     out["detection_rate"] = rate
+    out["flat_field"] = flat is not None
     out["groups"] = [None if g is None else _result_dict(g, truth)
                      for g in calibrate_groups(dets["extra"], board, size)]  # fmt: skip
     out["_result"] = res
+    out["_detections"] = dets["extra"]
     return out
 
 
-def frames_from_recordings(paths: list[Path], width=None, height=None) -> tuple[list, tuple]:
-    """Accumulate each recording over its whole duration; all must share one geometry."""
+def annotate_view(counts: np.ndarray, det, pattern: tuple[int, int], text: str) -> np.ndarray:
+    """A count frame (black = many events) with the detected corners drawn. (H, W, 3) uint8."""
+    import cv2
+
+    c = counts.sum(axis=0) if counts.ndim == 3 else counts
+    hi = max(float(np.percentile(c, 99)), 1.0)
+    img = cv2.cvtColor(255 - (255 * np.clip(c / hi, 0, 1)).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+    if det.found:
+        corners = det.corners.reshape(-1, 1, 2).astype(np.float32)
+        cv2.drawChessboardCorners(img, pattern, corners, True)
+    cv2.putText(img, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 200), 2)
+    return img[..., ::-1].copy()
+
+
+def _write_view_images(folder: str, frames: list, result: dict, dets: list,
+                       pattern: tuple[int, int]) -> None:  # fmt: skip
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    res = result.get("_result")
+    view_rms = dict(zip(res.used_views, res.view_rms_px, strict=True)) if res else {}
+    for i, (f, d) in enumerate(zip(frames, dets, strict=True)):
+        if not d.found:
+            text = f"view {i}: no board"
+        elif i in view_rms:
+            text = f"view {i}: RMS {view_rms[i]:.3f} px"
+        else:
+            text = f"view {i}: dropped (outlier)"
+        write_png(out / f"view_{i:03d}.png", annotate_view(np.asarray(f), d, pattern, text))
+
+
+def frames_from_recordings(paths: list[Path], width=None,
+                           height=None) -> tuple[list, tuple[int, int], list[float]]:  # fmt: skip
+    """Accumulate each recording over its whole duration; all must share one geometry.
+
+    Returns ``(frames, (width, height), durations)``, durations [s] from the first to the
+    last event of each recording.
+    """
     from evgrasp.perception.events.accumulate import count_frames
     from evgrasp.perception.events.io import read_events
 
-    frames, sizes = [], {}
+    frames, sizes, durations = [], {}, []
     for p in paths:
         ev, info = read_events(p, width=width, height=height)
         if len(ev) == 0:
             raise PerceptionError(f"{p}: recording has no events")
         sizes[p] = (info.width, info.height)
         frames.append(count_frames(ev, (info.height, info.width)))
+        durations.append(max(float(ev["t"][-1] - ev["t"][0]) * 1e-6, 1e-6))
     distinct = set(sizes.values())
     if len(distinct) > 1:
         detail = ", ".join(f"{Path(p).name} {w}x{h}" for p, (w, h) in sizes.items())
         raise PerceptionError(f"recordings have different resolutions: {detail}")
-    return frames, distinct.pop()
+    return frames, distinct.pop(), durations
+
+
+def _flat_from_recordings(dark: str | None, bright: str | None,
+                          size: tuple[int, int]) -> FlatField | None:  # fmt: skip
+    """The two flat-field recordings (both or neither), checked against the views' size."""
+    if dark is None and bright is None:
+        return None
+    if dark is None or bright is None:
+        raise PerceptionError("give both --flat-dark and --flat-bright (or neither)")
+    frames, (fw, fh), durations = frames_from_recordings(_expand([dark, bright]))
+    if len(frames) != 2:
+        raise PerceptionError("--flat-dark and --flat-bright must each be one recording")
+    if (fw, fh) != size:
+        raise PerceptionError(f"flat-field recordings are {fw}x{fh}, views {size[0]}x{size[1]}")
+    try:
+        return FlatField.from_counts(frames[0], frames[1], durations[0], durations[1])
+    except PerceptionError as exc:
+        raise PerceptionError(f"{dark}, {bright}: {exc}") from None
 
 
 def _expand(inputs: list[str]) -> list[Path]:
@@ -163,35 +247,38 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
     elif args.sim:
         if (args.poses or 50) < 4:
             raise PerceptionError(f"--poses must be >= 4, got {args.poses}")
+        if args.flat_seconds <= 0:
+            raise PerceptionError(f"--flat-seconds must be > 0, got {args.flat_seconds}")
         raw_dir = Path(args.via_files) if args.via_files else None
         if raw_dir is not None:
             raw_dir.mkdir(parents=True, exist_ok=True)
         frames, flat, truth = simulate_intrinsic_captures(
             args.poses or 50, args.seed, args.accumulate, Board(board.squares, board.square_size),
-            raw_dir, quiet=args.quiet,
+            raw_dir, quiet=args.quiet, flat_seconds=args.flat_seconds,
         )  # fmt: skip
+        durations = [args.accumulate] * len(frames)
         if raw_dir is not None:  # the round trip: calibrate from the written RAW files
-            frames, _ = frames_from_recordings(frames)
-        result = calibrate_frames(frames, flat_field(flat), board, (640, 480), truth)
+            frames, _, durations = frames_from_recordings(frames)
+        flat = None if args.no_flat else flat
+        result = calibrate_frames(frames, flat, board, (640, 480), truth, durations)
     else:
         if not args.recordings:
             raise PerceptionError("give --sim or --recordings DIR_OR_FILES")
         paths = _expand(args.recordings)
-        frames, (w, h) = frames_from_recordings(paths)
-        flat = None
-        if args.flat:
-            fl, (fw, fh) = frames_from_recordings(_expand([args.flat]))
-            if (fw, fh) != (w, h):
-                raise PerceptionError(f"flat field {args.flat} is {fw}x{fh}, recordings {w}x{h}")
-            flat = flat_field(fl[0])
+        frames, (w, h), durations = frames_from_recordings(paths)
+        flat = _flat_from_recordings(args.flat_dark, args.flat_bright, (w, h))
         try:
-            result = calibrate_frames(frames, flat, board, (w, h), None)
+            result = calibrate_frames(frames, flat, board, (w, h), None, durations)
         except PerceptionError as exc:
-            found = detect_views(frames, board, "extra")
+            found = detect_views(frames, board, "extra", fit=False)
             missing = [p.name for p, d in zip(paths, found, strict=True)
                        if not d.found]  # fmt: skip
             raise PerceptionError(f"{exc}; no board in: {', '.join(missing) or 'none'}") from None
         result["files"] = [str(p) for p in paths]
+    dets = result.pop("_detections", None)
+    if args.images and dets is not None:
+        _write_view_images(args.images, frames, result, dets, board.pattern)
+        result["images"] = args.images
     res = result.pop("_result", None)
     if args.out and res is not None:
         write_opencv_yaml(args.out, res.intrinsics, res.width, res.height, res.rms_px)

@@ -1,15 +1,20 @@
 """Static event-camera calibration (thesis chapter 4) with OpenCV, and hand-eye calibration.
 
-Pipeline per view: accumulated count frame -> (optional flat-field division) -> Algorithm 1
-(:mod:`.board_detection`) -> sub-pixel corners. Then Zhang's method, ``cv2.calibrateCamera``
+Pipeline per view: accumulated count frame -> Algorithm 1 (:mod:`.board_detection`) finds the
+corners -> an X-junction model fit (:mod:`.corner_model`) refines them, on counts corrected by
+an optional two-point flat field. Then Zhang's method, ``cv2.calibrateCamera``
 (Levenberg-Marquardt) with k1, k2 (tangential distortion and k3 fixed to 0; skew is not
 estimated by OpenCV, so ``skew`` is reported as 0, fixed).
 
 Outlier rule: after a first calibration, views whose own RMS reprojection error exceeds
 ``max(2.5 x median view RMS, median + 0.25 px)`` are dropped and the calibration is repeated once.
 
-Flat field: the sensor's pixel-to-pixel rate spread is fixed-pattern noise. A 20 s capture of a
-uniform surface (``flat``) divides it out of every view before corner refinement; optional.
+Flat field: the sensor's pixel-to-pixel rate spread (gain, threshold and leak mismatch) is
+fixed-pattern noise and the largest corner error. It is not a pure gain: on white paper a
+pixel's few events are half leak events, whose rate spread is independent of the shot-noise
+gain. Two static captures of uniform surfaces, the board's black ink and its white paper
+(:class:`FlatField`, a "two-point" non-uniformity correction as used for thermal cameras), give
+each pixel its own expected counts on black and on white, which the corner model uses.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import cv2
 import numpy as np
 
 from evgrasp.perception.board_detection import BoardDetection, BoardSpec, detect_board
+from evgrasp.perception.corner_model import fit_corners
 from evgrasp.perception.errors import PerceptionError
 
 CALIB_FLAGS = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
@@ -67,27 +73,71 @@ class CalibrationResult:
     tvecs: list[np.ndarray] = field(default_factory=list, repr=False)
 
 
-def flat_field(counts: np.ndarray) -> np.ndarray:
-    """Per-pixel relative response from a uniform-surface capture, mean 1. (H, W) float."""
-    c = np.asarray(counts, dtype=np.float64)
-    c = c.sum(axis=0) if c.ndim == 3 else c
-    if c.mean() <= 0:
-        raise PerceptionError("flat-field capture has no events")
-    return np.maximum(c / c.mean(), 0.05)
+@dataclass(frozen=True)
+class FlatField:
+    """Two-point flat field: per-pixel event rates [events/s] on black ink and on white paper.
+
+    Attributes:
+        dark_rate: ON + OFF rate of each pixel viewing the black surface. Shape (H, W).
+        bright_rate: The same for the white surface. Shape (H, W).
+    """
+
+    dark_rate: np.ndarray
+    bright_rate: np.ndarray
+
+    @classmethod
+    def from_counts(cls, dark: np.ndarray, bright: np.ndarray, dark_s: float,
+                    bright_s: float) -> FlatField:  # fmt: skip
+        """From two static count frames, (H, W) or (2, H, W), accumulated over ``*_s`` [s]."""
+        d, b = (np.asarray(x, dtype=np.float64) for x in (dark, bright))
+        d = d.sum(axis=0) if d.ndim == 3 else d
+        b = b.sum(axis=0) if b.ndim == 3 else b
+        if d.shape != b.shape or d.ndim != 2:
+            raise PerceptionError(f"flat-field captures differ in shape: {d.shape} vs {b.shape}")
+        if not (dark_s > 0 and bright_s > 0):
+            raise PerceptionError(f"flat-field durations must be > 0 s, got {dark_s}, {bright_s}")
+        if d.mean() / dark_s <= b.mean() / bright_s:
+            raise PerceptionError(
+                "the dark flat-field capture fires no more events than the bright one "
+                "(swapped, or not a black and a white surface?)"
+            )
+        return cls(d / dark_s, b / bright_s)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.dark_rate.shape
+
+    def levels(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Expected counts (white, black) per pixel over ``duration`` [s]. Two (H, W) arrays."""
+        return self.bright_rate * duration, self.dark_rate * duration
 
 
 def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra",
-                 flat: np.ndarray | None = None) -> list[BoardDetection]:  # fmt: skip
-    """Detect the board in every frame; corners refined on flat-fielded counts if ``flat``."""
+                 flat: FlatField | None = None, durations: list[float] | None = None,
+                 fit: bool = True) -> list[BoardDetection]:  # fmt: skip
+    """Detect the board in every frame; with ``fit`` refine the corners by the model fit.
+
+    Args:
+        frames: Count frames, (H, W) or (2, H, W).
+        flat: Two-point flat field of the same sensor (optional).
+        durations: Accumulation time of each frame [s]; needed with ``flat``.
+        fit: Refine by :func:`~evgrasp.perception.corner_model.fit_corners` (else the
+            detector's ``cornerSubPix`` corners are kept).
+    """
+    if flat is not None and (durations is None or len(durations) != len(frames)):
+        raise PerceptionError("a flat field needs the accumulation time of every view")
     out = []
-    for f in frames:
+    for i, f in enumerate(frames):
         c = np.asarray(f, dtype=np.float64)
         c = c.sum(axis=0) if c.ndim == 3 else c
+        if flat is not None and flat.shape != c.shape:
+            raise PerceptionError(f"flat field is {flat.shape[1]}x{flat.shape[0]}, "
+                                  f"view {i} is {c.shape[1]}x{c.shape[0]}")  # fmt: skip
         det = detect_board(c, board, mode)
-        if det.found and flat is not None:
-            from evgrasp.perception.board_detection import refine_corners
-
-            det = BoardDetection(refine_corners(c / flat, det.corners), det.mode, det.scale_px)
+        if det.found and fit:
+            low, high = flat.levels(durations[i]) if flat is not None else (None, None)
+            corners = fit_corners(c, det.corners, board.pattern, low, high)
+            det = BoardDetection(corners, det.mode, det.scale_px)
         out.append(det)
     return out
 

@@ -16,30 +16,34 @@ from evgrasp.calibration_job import (
 )
 from evgrasp.envs.calibration_scenes import Board
 from evgrasp.perception.board_detection import BoardSpec
-from evgrasp.perception.calibration import flat_field
+from evgrasp.perception.calibration import FlatField, detect_views
 from evgrasp.perception.calibration_io import read_opencv_yaml
+from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events.io import write_events
 from evgrasp.perception.events.types import make_events
 
 
 def test_sim_calibration_small_close_to_truth(tmp_path) -> None:
     out = tmp_path / "calib.yaml"
-    proc = run_cli(
-        "calibrate", "--sim", "--poses", "10", "--seed", "4", "--out", str(out), "--json"
-    )
+    images = tmp_path / "views"
+    proc = run_cli("calibrate", "--sim", "--poses", "10", "--seed", "4", "--out", str(out),
+                   "--images", str(images), "--json")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout.strip().splitlines()[-1])
     assert set(r["detection_rate"]) == {"fixed", "adaptive", "extra"}
     assert r["detection_rate"]["extra"] >= 0.9 and r["n_views"] >= 9
+    # A small version of the 50-pose acceptance (0.5 %, 0.02, 0.13 px), with some slack.
     for k in ("fx", "fy", "cx", "cy"):
-        assert r["relative_error"][k] < 0.01, k
-    assert r["abs_error"]["k1"] < 0.03
-    assert r["rms_px"] < 0.35
+        assert r["relative_error"][k] < 0.005, k
+    assert r["abs_error"]["k1"] < 0.02 and r["abs_error"]["k2"] < 0.03
+    assert r["rms_px"] < 0.13 and r["flat_field"]
     assert r["intrinsics"]["skew"] == 0 and set(r["ground_truth"]) >= {"fx", "k2"}
     intr, w, h, _ = read_opencv_yaml(out)
     assert (w, h) == (640, 480) and intr.fx == pytest.approx(r["intrinsics"]["fx"])
     ros = (tmp_path / "calib_camera_info.yaml").read_text()
     assert "distortion_model: plumb_bob" in ros and "camera_matrix:" in ros
+    pngs = sorted(images.glob("view_*.png"))
+    assert len(pngs) == 10 and cv2.imread(str(pngs[0])).shape == (480, 640, 3)
 
 
 def test_hand_eye_small() -> None:
@@ -53,15 +57,41 @@ def test_hand_eye_small() -> None:
 def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
     board = Board()
     spec = BoardSpec()
-    paths, flat, truth = simulate_intrinsic_captures(5, 7, 6.0, board, raw_dir=tmp_path, quiet=True)
-    from_files, size = frames_from_recordings(paths)
-    mem, _, _ = simulate_intrinsic_captures(5, 7, 6.0, board, quiet=True, events=True)
+    paths, flat, truth = simulate_intrinsic_captures(5, 7, 6.0, board, raw_dir=tmp_path,
+                                                     quiet=True, flat_seconds=30.0)  # fmt: skip
+    from_files, size, durations = frames_from_recordings(paths)
+    mem, _, _ = simulate_intrinsic_captures(5, 7, 6.0, board, quiet=True, events=True,
+                                            flat_seconds=30.0)  # fmt: skip
     assert size == (640, 480)
+    # A recording's duration is its first-to-last event span: just under the 6 s accumulated.
+    assert all(5.9 < d <= 6.0 for d in durations)
     for a, b in zip(from_files, mem, strict=True):
         assert np.array_equal(a, b)
-    ra = calibrate_frames(from_files, flat_field(flat), spec, size, truth)
-    rb = calibrate_frames(mem, flat_field(flat), spec, size, truth)
+    ra = calibrate_frames(from_files, flat, spec, size, truth, durations)
+    rb = calibrate_frames(mem, flat, spec, size, truth, durations)
     assert ra["intrinsics"] == rb["intrinsics"] and ra["rms_px"] == rb["rms_px"]
+    assert ra["flat_field"] and ra["rms_px"] < 0.2
+
+
+def test_flat_field_checks_its_captures() -> None:
+    rng = np.random.default_rng(3)
+    dark = rng.poisson(40.0, (2, 48, 64))
+    bright = rng.poisson(4.0, (2, 48, 64))
+    flat = FlatField.from_counts(dark, bright, 20.0, 10.0)
+    low, high = flat.levels(5.0)
+    assert low.shape == high.shape == (48, 64)
+    assert low.mean() == pytest.approx(bright.sum(axis=0).mean() / 2, rel=1e-9)
+    assert high.mean() == pytest.approx(dark.sum(axis=0).mean() / 4, rel=1e-9)
+    with pytest.raises(PerceptionError, match="swapped"):
+        FlatField.from_counts(bright, dark, 20.0, 20.0)
+    with pytest.raises(PerceptionError, match="shape"):
+        FlatField.from_counts(dark, bright[:, :10], 20.0, 20.0)
+    with pytest.raises(PerceptionError, match="durations"):
+        FlatField.from_counts(dark, bright, 0.0, 20.0)
+    with pytest.raises(PerceptionError, match="accumulation time"):
+        detect_views([dark], BoardSpec(), "extra", flat)
+    with pytest.raises(PerceptionError, match="flat field is 64x48"):
+        detect_views([np.zeros((480, 640))], BoardSpec(), "extra", flat, [20.0])
 
 
 def test_bad_recordings_are_clear_errors(tmp_path) -> None:
@@ -85,6 +115,21 @@ def test_bad_recordings_are_clear_errors(tmp_path) -> None:
     assert proc.returncode == 2 and "different resolutions" in proc.stderr
     proc = run_cli("calibrate", "--recordings", str(tmp_path / "missing.raw"))
     assert proc.returncode == 2 and "missing.raw" in proc.stderr
+    views = tmp_path / "views"
+    views.mkdir()
+    (noise / "pose_0.raw").rename(views / "pose_0.raw")
+    f1, f2, small = (str(noise / n) for n in ("pose_1.raw", "pose_2.raw", "small.raw"))
+    proc = run_cli("calibrate", "--recordings", str(views), "--flat-dark", f1)
+    assert proc.returncode == 2 and "--flat-bright" in proc.stderr
+    proc = run_cli(
+        "calibrate", "--recordings", str(views), "--flat-dark", small, "--flat-bright", f1
+    )
+    assert proc.returncode == 2 and "different resolutions" in proc.stderr
+    out = str(tmp_path / "c.yaml")
+    proc = run_cli("calibrate", "--recordings", str(views), "--flat-dark", f1, "--flat-bright", f2,
+                   "--out", out)  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert not (tmp_path / "c.yaml").exists()
 
 
 def test_yaml_reader_rejects_other_files(tmp_path) -> None:

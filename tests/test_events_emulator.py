@@ -217,3 +217,26 @@ def test_bad_constructor_arguments() -> None:
     with pytest.raises(EventError, match="theta_on"):
         EventEmulator(SMALL.with_(pixel=PixelParams(theta_on=-1)))
     assert Optics().sensor_fraction == pytest.approx(0.9 / (4 * 1.96))
+
+
+def test_supersampled_image_is_integrated_over_pixel_area() -> None:
+    from dataclasses import replace
+
+    # Without distortion: a step edge at a quarter pixel, rendered 4x, gives each pixel its
+    # exact area fraction.
+    em = EventEmulator(SMALL, seed=0)
+    fine = np.full((4 * 32, 4 * 64), 0.2, np.float32)
+    fine[:, : 4 * 20 + 1] = 0.8  # bright up to sensor x = 19.75: pixels 0-19, 1/4 of 20
+    lam = em.photocurrent(fine)
+    lo = em.photocurrent(np.full((32, 64), 0.2, np.float32))[0, 0]
+    hi = em.photocurrent(np.full((32, 64), 0.8, np.float32))[0, 0]
+    frac = (lam[5] - lo) / (hi - lo)
+    assert np.allclose(frac[:20], 1.0, atol=1e-5) and np.allclose(frac[21:], 0.0, atol=1e-5)
+    assert frac[20] == pytest.approx(0.25, abs=1e-5)
+    # With distortion: uniform stays uniform, and the sensor keeps its resolution.
+    dist = EventEmulator(replace(SMALL, k1=0.05, k2=-0.2), seed=0)
+    flat = dist.photocurrent(np.full((64, 128, 3), 0.5, np.float32))
+    assert flat.shape == (32, 64)
+    assert np.allclose(flat, dist.photocurrent(np.full((32, 64, 3), 0.5, np.float32)), rtol=1e-5)
+    with pytest.raises(EventError, match="integer multiple"):
+        dist.photocurrent(np.zeros((48, 96), np.float32))

@@ -84,6 +84,7 @@ class EventEmulator:
         )
         self.rng = np.random.default_rng(noise_seq)
         self._maps = distortion_maps(self.preset) if distortion and self._distorted() else None
+        self._area_cache: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         self.t = 0.0
         self._level: np.ndarray | None = None
         n = self.preset.width * self.preset.height
@@ -125,18 +126,46 @@ class EventEmulator:
 
     # ----------------------------------------------------------------------------- inputs
     def photocurrent(self, image: np.ndarray) -> np.ndarray:
-        """Photocurrent [e-/s] per sensor pixel for a linear radiance image. Shape (H, W)."""
+        """Photocurrent [e-/s] per sensor pixel for a linear radiance image. Shape (H, W).
+
+        ``image`` is at the sensor resolution or supersampled by an integer factor ``s``
+        (``(s H, s W)``); a supersampled render is integrated over each pixel's area (``s x
+        s`` samples through the lens distortion), as a real pixel integrates light. At
+        ``s = 1`` a distorted pixel takes one bilinear sample, whose blur varies with the
+        sub-pixel phase of the distortion map and biases edges near the image border by up to
+        ~0.1 px; calibration captures therefore render at ``s = 2``.
+        """
         img = check_image(image)
-        if img.shape[:2] != self.shape:
+        h, w = self.shape
+        s = img.shape[0] // h
+        if s < 1 or img.shape[:2] != (s * h, s * w):
             raise EventError(
-                f"image must be {self.preset.width}x{self.preset.height} for preset "
-                f"{self.preset.name!r}, got {img.shape[1]}x{img.shape[0]}"
+                f"image must be {w}x{h} for preset {self.preset.name!r} (or an integer "
+                f"multiple of it, supersampled), got {img.shape[1]}x{img.shape[0]}"
             )
         p = self.preset
         lam = photoelectron_rate(img, self.scene_lux, p.optics, p.pixel.dark_current)
-        if self._maps is not None:
-            lam = cv2.remap(lam, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return lam
+        if self._maps is None:
+            return lam if s == 1 else cv2.resize(lam, (w, h), interpolation=cv2.INTER_AREA)
+        if s == 1:
+            return cv2.remap(lam, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out = np.zeros((h, w), np.float32)
+        for mx, my in self._area_maps(s):
+            out += cv2.remap(lam, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out / np.float32(s * s)
+
+    def _area_maps(self, s: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Maps into an ``s``-times supersampled pinhole image: ``s x s`` sub-pixel samples."""
+        cached = self._area_cache.get(s)
+        if cached is None:
+            mx, my = self._maps
+            # Sub-pixel offsets at the centres of an s x s grid over the pixel; fine-image
+            # coordinate of sensor coordinate x is s (x + 0.5) - 0.5 (pixel centres at integers).
+            offs = [(k + 0.5) / s - 0.5 for k in range(s)]
+            cached = [(s * (mx + ox + 0.5) - 0.5, s * (my + oy + 0.5) - 0.5)
+                      for oy in offs for ox in offs]  # fmt: skip
+            self._area_cache[s] = cached
+        return cached
 
     def _rates(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32)."""
