@@ -31,7 +31,12 @@ from evgrasp.perception.calibration import (
     calibrate_views,
     detect_views,
 )
-from evgrasp.perception.calibration_io import write_opencv_yaml, write_ros_camera_info
+from evgrasp.perception.calibration_io import (
+    read_opencv_yaml,
+    read_rms,
+    write_opencv_yaml,
+    write_ros_camera_info,
+)
 from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events import EventEmulator
 from evgrasp.progress import Progress
@@ -243,7 +248,20 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
 
         if not args.sim:
             raise PerceptionError("hand-eye calibration is available with --sim")
-        result = run_hand_eye_sim(args.poses or 12, args.seed, args.accumulate, quiet=args.quiet)
+        intr, source, rms = truth_intrinsics(EventEmulator()), "ground truth", None
+        if args.out and Path(args.out).exists():
+            # The real workflow: intrinsics first (this file), then hand-eye added to it.
+            intr, w, h, _ = read_opencv_yaml(args.out)
+            if (w, h) != (640, 480):
+                raise PerceptionError(f"{args.out} is for a {w}x{h} camera, the sim is 640x480")
+            source, rms = args.out, read_rms(args.out)
+        result = run_hand_eye_sim(args.poses or 12, args.seed, args.accumulate, quiet=args.quiet,
+                                  intrinsics=intr)  # fmt: skip
+        result["intrinsics_from"] = source
+        if args.out:
+            write_opencv_yaml(args.out, intr, 640, 480, rms,
+                              np.asarray(result["T_flange_camera"]))  # fmt: skip
+            result["out"] = [args.out]
     elif args.sim:
         if (args.poses or 50) < 4:
             raise PerceptionError(f"--poses must be >= 4, got {args.poses}")

@@ -54,6 +54,16 @@ def read_opencv_yaml(path: str | os.PathLike) -> tuple[Intrinsics, int, int, np.
     return intr, w, h, T if T is not None and T.shape == (4, 4) else None
 
 
+def read_rms(path: str | os.PathLike) -> float | None:
+    """The ``rms_reprojection_error_px`` of a calibration file, or None if it has none."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:
+        node = fs.getNode("rms_reprojection_error_px")
+        return None if node.empty() else float(node.real())
+    finally:
+        fs.release()
+
+
 def write_ros_camera_info(path: str | os.PathLike, intr: Intrinsics, width: int, height: int,
                           camera_name: str = "event_camera") -> Path:  # fmt: skip
     """ROS ``camera_info`` YAML (plumb_bob), as camera_calibration_parsers reads it."""

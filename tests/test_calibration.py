@@ -46,12 +46,23 @@ def test_sim_calibration_small_close_to_truth(tmp_path) -> None:
     assert len(pngs) == 10 and cv2.imread(str(pngs[0])).shape == (480, 640, 3)
 
 
-def test_hand_eye_small() -> None:
-    from evgrasp.calibration_hand_eye import run_hand_eye_sim
+def test_hand_eye_small_adds_camera_to_flange_to_the_calibration_file(tmp_path) -> None:
+    from evgrasp.perception.calibration import Intrinsics
+    from evgrasp.perception.calibration_io import read_rms, write_opencv_yaml
 
-    r = run_hand_eye_sim(10, seed=2, accumulate=20.0, quiet=True)
-    assert r["n_views"] >= 9
+    # An intrinsic calibration file as `calibrate --sim --out` writes it (here: the truth).
+    calib = tmp_path / "calib.yaml"
+    intr = Intrinsics(552.0, 568.0, 311.0, 251.0, 0.0, 0.022, -0.24)
+    write_opencv_yaml(calib, intr, 640, 480, 0.05)
+    proc = run_cli("calibrate", "--hand-eye", "--sim", "--poses", "10", "--seed", "2",
+                   "--out", str(calib), "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert r["n_views"] >= 9 and r["intrinsics_from"] == str(calib)
     assert r["translation_error_mm"] <= 2.0 and r["rotation_error_deg"] <= 0.2
+    got, w, h, T = read_opencv_yaml(calib)
+    assert got.fx == pytest.approx(552.0) and (w, h) == (640, 480) and read_rms(calib) == 0.05
+    assert T is not None and np.allclose(T, np.asarray(r["T_flange_camera"]))
 
 
 def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
