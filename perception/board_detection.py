@@ -20,6 +20,7 @@ Sub-pixel refinement runs ``cv2.cornerSubPix`` on ``log(1 + counts)``, lightly s
 square / 12), not on the binarised mask: the log turns the sensor's multiplicative pixel-to-
 pixel rate spread into additive noise of the same size on dark and white squares (measured on
 simulated frames: corner RMS error 0.26 px with the log, about 1 px on linear counts).
+Calibration then refines these corners further with the model fit of :mod:`.corner_model`.
 """
 
 from __future__ import annotations
