@@ -84,6 +84,35 @@ def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
     assert ra["flat_field"] and ra["rms_px"] < 0.2
 
 
+def test_recordings_with_flat_field_files(tmp_path) -> None:
+    from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE
+    from evgrasp.perception.events import EventEmulator
+
+    views = tmp_path / "views"
+    views.mkdir()
+    simulate_intrinsic_captures(5, 8, 6.0, Board(), raw_dir=views, quiet=True, flat_seconds=1.0)
+    # The same sensor (same seed) recording a black and a white sheet in the scene's light
+    # (ambient 0.15 + diffuse 0.7 of the calibration scene's key light).
+    em = EventEmulator(seed=8)
+    flats = {}
+    for name, reflectance in (("black", INK_BLACK), ("white", PAPER_WHITE)):
+        img = np.full(em.shape, 0.85 * reflectance, np.float32)
+        em.reset(img)
+        flats[name] = tmp_path / f"{name}.raw"
+        write_events(flats[name], em.static(img, 8.0), 640, 480)
+    out = tmp_path / "calib.yaml"
+    proc = run_cli("calibrate", "--recordings", str(views), "--flat-dark", str(flats["black"]),
+                   "--flat-bright", str(flats["white"]), "--out", str(out), "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert r["flat_field"] and r["n_views"] == 5 and len(r["files"]) == 5
+    assert r["rms_px"] < 0.2 and out.exists()
+    # Swapped flats are refused with a message naming both files.
+    proc = run_cli("calibrate", "--recordings", str(views), "--flat-dark", str(flats["white"]),
+                   "--flat-bright", str(flats["black"]))  # fmt: skip
+    assert proc.returncode == 2 and "white.raw" in proc.stderr and "swapped" in proc.stderr
+
+
 def test_flat_field_checks_its_captures() -> None:
     rng = np.random.default_rng(3)
     dark = rng.poisson(40.0, (2, 48, 64))
