@@ -130,13 +130,15 @@ def _result_dict(res: CalibrationResult, truth: Intrinsics | None) -> dict:
 
 def calibrate_frames(frames: list, flat: FlatField | None, board: BoardSpec,
                      size: tuple[int, int], truth: Intrinsics | None,
-                     durations: list[float] | None = None) -> dict:  # fmt: skip
+                     durations: list[float] | None = None, quiet: bool = True) -> dict:  # fmt: skip
     """Detection in all three modes, calibration on the ``extra`` detections, groups.
 
     ``durations``: accumulation time of each frame [s], needed with a flat field.
     """
     dets = {m: detect_views(frames, board, m, fit=False) for m in MODES if m != "extra"}
-    dets["extra"] = detect_views(frames, board, "extra", flat, durations)
+    with Progress(len(frames), "corners", enabled=not quiet) as bar:
+        dets["extra"] = detect_views(frames, board, "extra", flat, durations,
+                                     on_view=lambda: bar.update(1))  # fmt: skip
     rate = {m: sum(d.found for d in dets[m]) / len(frames) for m in MODES}
     res = calibrate_views(dets["extra"], board, size)
     out = _result_dict(res, truth)
@@ -278,7 +280,8 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         if raw_dir is not None:  # the round trip: calibrate from the written RAW files
             frames, _, durations = frames_from_recordings(frames)
         flat = None if args.no_flat else flat
-        result = calibrate_frames(frames, flat, board, (640, 480), truth, durations)
+        result = calibrate_frames(frames, flat, board, (640, 480), truth, durations,
+                                  quiet=args.quiet)  # fmt: skip
     else:
         if not args.recordings:
             raise PerceptionError("give --sim or --recordings DIR_OR_FILES")
@@ -286,7 +289,8 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         frames, (w, h), durations = frames_from_recordings(paths)
         flat = _flat_from_recordings(args.flat_dark, args.flat_bright, (w, h))
         try:
-            result = calibrate_frames(frames, flat, board, (w, h), None, durations)
+            result = calibrate_frames(frames, flat, board, (w, h), None, durations,
+                                      quiet=args.quiet)  # fmt: skip
         except PerceptionError as exc:
             found = detect_views(frames, board, "extra", fit=False)
             missing = [p.name for p, d in zip(paths, found, strict=True)

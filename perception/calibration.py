@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import cv2
@@ -114,7 +115,8 @@ class FlatField:
 
 def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra",
                  flat: FlatField | None = None, durations: list[float] | None = None,
-                 fit: bool = True) -> list[BoardDetection]:  # fmt: skip
+                 fit: bool = True,
+                 on_view: Callable[[], None] | None = None) -> list[BoardDetection]:  # fmt: skip
     """Detect the board in every frame; with ``fit`` refine the corners by the model fit.
 
     Args:
@@ -123,6 +125,7 @@ def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra"
         durations: Accumulation time of each frame [s]; needed with ``flat``.
         fit: Refine by :func:`~evgrasp.perception.corner_model.fit_corners` (else the
             detector's ``cornerSubPix`` corners are kept).
+        on_view: Called after each view (progress reporting).
     """
     if flat is not None and (durations is None or len(durations) != len(frames)):
         raise PerceptionError("a flat field needs the accumulation time of every view")
@@ -139,6 +142,8 @@ def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra"
             corners = fit_corners(c, det.corners, board.pattern, low, high)
             det = BoardDetection(corners, det.mode, det.scale_px)
         out.append(det)
+        if on_view is not None:
+            on_view()
     return out
 
 
