@@ -15,7 +15,13 @@ import numpy as np
 
 from evgrasp.controllers.errors import ControllerError, RobotFault
 from evgrasp.controllers.ik_controller import IKController, cartesian_path
-from evgrasp.controllers.interfaces import DepthSource, EventSource, Robot
+from evgrasp.controllers.interfaces import (
+    WORKSPACE_MAX,
+    WORKSPACE_MIN,
+    DepthSource,
+    EventSource,
+    Robot,
+)
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CubePerception
 
@@ -32,8 +38,8 @@ class PolicyConfig:
     slow_speed: float = 0.08
     close_command: int = 255
     verify_hold_s: float = 1.0
-    workspace_min: tuple[float, float, float] = (-0.6, 0.15, 0.0)
-    workspace_max: tuple[float, float, float] = (0.6, 0.85, 0.8)
+    workspace_min: tuple[float, float, float] = WORKSPACE_MIN
+    workspace_max: tuple[float, float, float] = WORKSPACE_MAX
 
 
 @dataclass

@@ -10,6 +10,12 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+WORKSPACE_MIN = (-0.6, 0.15, 0.0)
+"""Default lower corner (x, y, z) of the allowed TCP box in the UR base frame [m]: the table in
+front of the robot, shared by the policy's clipping and the real backend's check."""
+WORKSPACE_MAX = (0.6, 0.85, 0.8)
+"""Default upper corner of the allowed TCP box [m]."""
+
 
 @runtime_checkable
 class Robot(Protocol):

@@ -25,6 +25,7 @@ import numpy as np
 
 from evgrasp.controllers.errors import ControllerError, RobotFault
 from evgrasp.controllers.ik_controller import ik_model, wrap_to_pi
+from evgrasp.controllers.interfaces import WORKSPACE_MAX, WORKSPACE_MIN
 from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.scene import ARM_JOINTS, arm_qpos_indices
 
@@ -66,8 +67,8 @@ class UrRtdeConfig:
     watchdog_hz: float = 2.0
     stall_timeout_s: float = 0.5
     heartbeat_timeout_s: float = 10.0
-    workspace_min: tuple[float, float, float] = (-0.6, 0.15, 0.0)
-    workspace_max: tuple[float, float, float] = (0.6, 0.85, 0.8)
+    workspace_min: tuple[float, float, float] = WORKSPACE_MIN
+    workspace_max: tuple[float, float, float] = WORKSPACE_MAX
     armed: bool = False
 
 

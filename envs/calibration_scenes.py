@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -151,8 +152,6 @@ def board_radiance_levels(radiance: np.ndarray, T_cam_board: np.ndarray, board: 
         K: Pinhole camera matrix at the sensor resolution. (3, 3).
         supersample: The render's supersampling factor s.
     """
-    import cv2
-
     gray = radiance.mean(axis=2) if radiance.ndim == 3 else radiance
     s = supersample
     ex = (board.squares[0] - 2) * board.square_size / 2

@@ -13,10 +13,10 @@ steps of 2 ms, each one UR servo period). The action is applied as follows:
 
 Events (``obs_mode="events"``): after each step the wrist event camera's window holds the
 events of the last ``window_s`` seconds (whole steps). A step in which nothing in the scene
-moved (all qpos changes below 1e-6) is integrated by the emulator's fast static path on the
-last rendered radiance; a step with motion renders the radiance once at its end and runs the
-signal path over the step (event times interpolated within it). Depth is re-rendered only after
-motion; its noise is drawn every step. Counts are sum-pooled from the 640x480 sensor to
+moved (every qpos within 1e-5 of the last render) is integrated by the emulator's fast static
+path on the last rendered radiance; a step with motion renders the radiance once at its end and
+runs the signal path over the step (event times interpolated within it). Depth is re-rendered
+only after motion; its noise is drawn every step. Counts are sum-pooled from the 640x480 sensor to
 ``event_size``; depth is rendered directly at ``depth_size`` (a scaled D435 field of view).
 
 Reward (dense): ``reach + grasp + lift`` with ``reach = 1 - tanh(10 d)`` (d: TCP to cube centre
@@ -45,7 +45,7 @@ from evgrasp.envs.cameras import camera_intrinsics, site_pose_world
 from evgrasp.envs.errors import EnvError, SceneError
 from evgrasp.envs.event_window import EventWindow, pool_factor
 from evgrasp.envs.randomization import RandomizationRanges, sample_scene
-from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.envs.rendering import DepthFrame, SceneRenderer
 from evgrasp.envs.scene import (
     ARM_JOINTS,
     HOME_Q,
@@ -387,8 +387,6 @@ class TransparentCubeGraspEnv(gym.Env):
 
     # ------------------------------------------------------------------------ sensing
     def _render_depth(self) -> None:
-        from evgrasp.envs.rendering import DepthFrame
-
         w, h = self.config.depth_size
         intr = camera_intrinsics(self.model, "depth_camera")
         z = self._renderer.true_depth(self.data, size=(h, w))

@@ -16,7 +16,7 @@ import math
 import mujoco
 import numpy as np
 
-from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field
+from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field, truth_intrinsics
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
 from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom, board_radiance_levels
@@ -79,8 +79,7 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
     T_fc_true = camera_to_flange(model, "event_camera")
     rng = np.random.default_rng(seed)
     em = EventEmulator(seed=seed)
-    intr = intrinsics or Intrinsics(em.preset.fx, em.preset.fy, em.preset.cx, em.preset.cy, 0.0,
-                                    em.preset.k1, em.preset.k2)  # fmt: skip
+    intr = intrinsics or truth_intrinsics(em.preset)
     board = BoardSpec(HAND_EYE_BOARD.squares, HAND_EYE_BOARD.square_size)
     renderer = SceneRenderer(model)
     T_world_board = np.eye(4)

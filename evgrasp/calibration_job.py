@@ -10,6 +10,7 @@ import argparse
 import time
 from pathlib import Path
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -38,7 +39,9 @@ from evgrasp.perception.calibration_io import (
     write_ros_camera_info,
 )
 from evgrasp.perception.errors import PerceptionError
-from evgrasp.perception.events import EventEmulator
+from evgrasp.perception.events import EventEmulator, get_preset
+from evgrasp.perception.events.accumulate import count_image
+from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.progress import Progress
 
 EVENT_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".npz")
@@ -49,8 +52,9 @@ FLAT_SECONDS = 120.0
 every view's)."""
 
 
-def truth_intrinsics(em: EventEmulator) -> Intrinsics:
-    p = em.preset
+def truth_intrinsics(preset: SensorPreset) -> Intrinsics:
+    """The intrinsics the emulator's preset projects with (the simulation's ground truth)."""
+    p = preset
     return Intrinsics(p.fx, p.fy, p.cx, p.cy, 0.0, p.k1, p.k2)
 
 
@@ -112,7 +116,7 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
         renderer.close()
     dark, bright = np.median(np.array(levels), axis=0)
     flat = simulate_flat_field(em, float(dark), float(bright), flat_seconds)
-    return frames, flat, truth_intrinsics(em)
+    return frames, flat, truth_intrinsics(em.preset)
 
 
 def _result_dict(res: CalibrationResult, truth: Intrinsics | None) -> dict:
@@ -153,11 +157,7 @@ def calibrate_frames(frames: list, flat: FlatField | None, board: BoardSpec,
 
 def annotate_view(counts: np.ndarray, det, pattern: tuple[int, int], text: str) -> np.ndarray:
     """A count frame (black = many events) with the detected corners drawn. (H, W, 3) uint8."""
-    import cv2
-
-    c = counts.sum(axis=0) if counts.ndim == 3 else counts
-    hi = max(float(np.percentile(c, 99)), 1.0)
-    img = cv2.cvtColor(255 - (255 * np.clip(c / hi, 0, 1)).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+    img = cv2.cvtColor(count_image(counts), cv2.COLOR_GRAY2BGR)
     if det.found:
         corners = det.corners.reshape(-1, 1, 2).astype(np.float32)
         cv2.drawChessboardCorners(img, pattern, corners, True)
@@ -250,7 +250,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
 
         if not args.sim:
             raise PerceptionError("hand-eye calibration is available with --sim")
-        intr, source, rms = truth_intrinsics(EventEmulator()), "ground truth", None
+        intr, source, rms = truth_intrinsics(get_preset("evk1-vga")), "ground truth", None
         if args.out and Path(args.out).exists():
             # The real workflow: intrinsics first (this file), then hand-eye added to it.
             intr, w, h, _ = read_opencv_yaml(args.out)

@@ -39,6 +39,7 @@ from evgrasp.io_utils import log, write_png
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
+from evgrasp.perception.events.accumulate import count_image
 from evgrasp.progress import Progress
 
 OBSERVATION_HEIGHT = 0.36
@@ -104,10 +105,7 @@ def true_yaw(data: mujoco.MjData) -> float:
 
 def annotate(counts: np.ndarray, det: CubeDetection, text: str = "") -> np.ndarray:
     """Accumulated frame with the detected outline and axes drawn. (H, W, 3) uint8."""
-    c = counts.sum(axis=0) if counts.ndim == 3 else counts
-    hi = max(np.percentile(c, 99), 1)
-    img = 255 - (255 * np.clip(c / hi, 0, 1)).astype(np.uint8)
-    img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    img = cv2.cvtColor(count_image(counts), cv2.COLOR_GRAY2RGB)
     if det.found:
         cv2.polylines(img, [np.round(det.corners_px).astype(np.int32)], True, (255, 0, 0), 2)
         cx, cy = det.centroid_px

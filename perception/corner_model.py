@@ -102,7 +102,16 @@ def fit_corner(counts: np.ndarray, low: np.ndarray | None, high: np.ndarray | No
     t0 = terms(p0)
     sign = 1.0 if np.mean((c - np.median(c)) * t0[6] * t0[7]) > 0 else -1.0
 
+    last: list = [None, None]  # Levenberg-Marquardt asks for the Jacobian where it just
+    # evaluated the residual: compute the model once per parameter vector.
+
     def model(p: np.ndarray):
+        key = p.tobytes()
+        if last[0] != key:
+            last[0], last[1] = key, _evaluate(p)
+        return last[1]
+
+    def _evaluate(p: np.ndarray):
         t = terms(p)
         dark = 0.5 + 0.5 * sign * t[6] * t[7]
         rho = np.exp(p[7])

@@ -74,3 +74,18 @@ def test_structureless_window_keeps_the_start() -> None:
     moved = np.linalg.norm(out - start, axis=1)
     # Either the fit is rejected (start kept) or it stays within the allowed shift.
     assert np.all(moved <= 2.0)
+
+
+def test_fit_that_moves_too_far_is_rejected_and_the_start_kept() -> None:
+    rng = np.random.default_rng(9)
+    shape = (48, 48)
+    ones = np.ones(shape)
+    q = np.array([24.2, 23.7])
+    counts = rng.poisson(expected_counts(dark_fraction(shape, q, 0.1, 1.7), ones, 0.1 * ones))
+    dirs = np.array([np.cos(0.1), np.sin(0.1)]), np.array([np.cos(1.7), np.sin(1.7)])
+    # Started 1 px off, the fit finds the corner; started 3 px off (beyond MAX_SHIFT_PX) the
+    # same fit would move too far, so it is refused.
+    near = fit_corner(counts.astype(float), None, None, q + [1.0, 0.0], *dirs, radius=14.0)
+    assert near is not None and np.linalg.norm(near - q) < 0.2
+    far_start = q + [3.0, 0.0]
+    assert fit_corner(counts.astype(float), None, None, far_start, *dirs, radius=14.0) is None

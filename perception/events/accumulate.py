@@ -57,6 +57,17 @@ def binary_frame(counts: np.ndarray) -> np.ndarray:
     return np.where(total > 0, 255, 0).astype(np.uint8)
 
 
+def count_image(counts: np.ndarray) -> np.ndarray:
+    """Counts as a picture, black where a pixel fired most (static frames look like the scene).
+
+    Scaled so the 99th percentile of ON + OFF counts is black. (H, W) uint8.
+    """
+    c = np.asarray(counts, dtype=np.float64)
+    total = c.sum(axis=0) if c.ndim == 3 else c
+    hi = max(float(np.percentile(total, 99)), 1.0)
+    return 255 - (255 * np.clip(total / hi, 0, 1)).astype(np.uint8)
+
+
 @dataclass(frozen=True)
 class StaticSensitivity:
     """Static sensitivity of a region.
