@@ -1,22 +1,24 @@
 """The real UR5e (or ``evgrasp ursim``) behind the :class:`~evgrasp.controllers.interfaces.Robot`
-interface, over ur_rtde 1.6.5 (``rtde_control`` / ``rtde_receive``).
+interface, over ur_rtde 1.6.5 (``rtde_control`` / ``rtde_receive``) running in the robot link
+process (:mod:`evgrasp.controllers.ur_link`), so that a crash or hang of the vendor client
+cannot take evgrasp down and a lost link is never reconnected.
 
 Safety, all checked BEFORE anything is sent: every joint target is wrapped to the measured
 configuration, clamped to the joint range and rate-limited to ``max_joint_speed``; the TCP of
 every servo target and of every waypoint of a joint move (sampled every 0.05 rad) must lie in
-the workspace box (UR base frame); speeds and accelerations are capped. Health, checked on
-every call: connection, fresh data (the RTDE timestamp must advance), protective and emergency
-stop bits. On a fault the backend sends one stop request (servoStop, stopJ, stopScript), latches
-the fault and raises :class:`~evgrasp.controllers.errors.RobotFault` on every later call
-without sending anything. ``close()`` (also on Ctrl-C or any exception, via ``with``) stops
-the script and disconnects.
+the workspace box (UR base frame); speeds and accelerations are capped. Health, checked by the
+link before every command: connections, fresh data (the RTDE timestamp must advance),
+protective and emergency stop bits. On a fault the link sends one stop request (servoStop,
+stopJ, stopScript) unless the link is lost, the fault is latched, and every later call raises
+:class:`~evgrasp.controllers.errors.RobotFault` without sending anything; a lost, dead or hung
+link is also answered by ``stop`` over the dashboard. ``close()`` (also on Ctrl-C or any
+exception, via ``with``) stops the script and disconnects.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import threading
 import time
 from dataclasses import dataclass
 
@@ -26,12 +28,9 @@ import numpy as np
 from evgrasp.controllers.errors import ControllerError, RobotFault
 from evgrasp.controllers.ik_controller import ik_model, wrap_to_pi
 from evgrasp.controllers.interfaces import WORKSPACE_MAX, WORKSPACE_MIN
+from evgrasp.controllers.ur_link import LinkSettings, UrLink
 from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.scene import ARM_JOINTS, arm_qpos_indices
-
-PROTECTIVE_STOP_BIT = 2
-EMERGENCY_STOP_BITS = (5, 6, 7)  # system / robot / (any) emergency stop
-FAULT_BITS = (8, 9, 10)  # violation, fault, stopped due to safety
 
 
 @dataclass(frozen=True)
@@ -99,71 +98,53 @@ def check_workspace(kin: ArmKinematics, q: np.ndarray, cfg: UrRtdeConfig) -> Non
     if np.any(p < lo) or np.any(p > hi):
         raise ControllerError(
             f"target TCP {np.round(p, 3).tolist()} is outside the workspace box "
-            f"{list(lo)}..{list(hi)}: refused, nothing sent"
+            f"{lo.tolist()}..{hi.tolist()}: refused, nothing sent"
         )
 
 
 class UrRtdeRobot:
     """Args: config, gripper (a :class:`RobotiqSocketGripper` or None), ``execute`` (connect
-    the control interface; False = read-only)."""
+    the control interface; False = read-only).
+
+    ``motions_sent`` counts the motion commands that reached the link (servo targets, joint
+    moves, gripper moves): 0 means the arm was never asked to move.
+    """
 
     def __init__(self, config: UrRtdeConfig, gripper=None, execute: bool = False) -> None:
-        import rtde_control
-        import rtde_receive
-
         self.c_cfg = config
         self.control_period_s = 1.0 / config.frequency
         self.kin = ArmKinematics()
         self.gripper_dev = gripper
-        self.fault: str | None = None
-        self._link_lost = False
-        self._ctrl = None
-        self._lock = threading.RLock()  # one caller of the control interface at a time
-        self._beat: threading.Event | None = None
-        self._alive = time.monotonic()
-        try:
-            self._recv = rtde_receive.RTDEReceiveInterface(config.host, config.frequency)
-        except RuntimeError as exc:
-            raise ControllerError(f"cannot connect to the robot at {config.host}: {exc}") from exc
-        self._last_ts, self._last_ts_change = self._recv.getTimestamp(), time.monotonic()
+        self.motions_sent = 0
+        self.execute = execute
+        self._local_fault: str | None = None
+        self.dashboard_reply: str | None = None
+        """The controller's answer to a ``stop`` sent over the dashboard (lost or dead link)."""
+        self._link: UrLink | None = None
         self._q_cmd: np.ndarray | None = None
-        if execute:
-            if not config.armed:
-                self.close()
-                raise ControllerError("robot.armed is false in the configuration: not moving")
-            try:
-                self._ctrl = rtde_control.RTDEControlInterface(config.host, config.frequency)
-            except RuntimeError as exc:
-                self.close()
-                raise ControllerError(
-                    f"cannot start robot control at {config.host}: {exc}"
-                ) from exc
-            if config.watchdog_hz > 0:
-                self._ctrl.setWatchdog(config.watchdog_hz)
-                self._start_heartbeat()
+        self._q, self._state_time = np.zeros(6), -math.inf
+        if execute and not config.armed:
+            self.close()
+            raise ControllerError("robot.armed is false in the configuration: not moving")
+        settings = LinkSettings(
+            host=config.host,
+            frequency=config.frequency,
+            execute=execute,
+            watchdog_hz=config.watchdog_hz,
+            stall_timeout_s=config.stall_timeout_s,
+            heartbeat_timeout_s=config.heartbeat_timeout_s,
+            servo_lookahead=config.servo_lookahead,
+            servo_gain=config.servo_gain,
+        )
+        try:
+            self._link = UrLink(settings)
+        except ControllerError:
+            self.close()
+            raise
+        if self._link.lock_problem is not None:
+            from evgrasp.io_utils import log
 
-    def _start_heartbeat(self) -> None:
-        """Kick the watchdog at 4x its rate while the policy is alive: the kicks stop when no
-        robot method was called for ``heartbeat_timeout_s`` (a hung program; a dead one stops
-        them at once), and the controller then stops the arm within 1 / watchdog_hz."""
-        self._alive = time.monotonic()
-        self._beat = threading.Event()
-
-        def beat() -> None:
-            period = 0.25 / self.c_cfg.watchdog_hz
-            while not self._beat.wait(period):
-                if time.monotonic() - self._alive > self.c_cfg.heartbeat_timeout_s:
-                    continue
-                with self._lock:
-                    if self._ctrl is None or self.fault is not None:
-                        return
-                    try:
-                        self._ctrl.kickWatchdog()
-                    except RuntimeError:
-                        return
-
-        self._beat_thread = threading.Thread(target=beat, name="ur-watchdog", daemon=True)
-        self._beat_thread.start()
+            log(f"warning: {self._link.lock_problem}; ur_rtde may reconnect on a lost link")
 
     def __enter__(self) -> UrRtdeRobot:
         return self
@@ -171,71 +152,29 @@ class UrRtdeRobot:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # ----------------------------------------------------------------- health
-    def _check(self) -> None:
-        self._alive = time.monotonic()
-        if self.fault is not None:
-            raise RobotFault(self.fault)
-        problem, lost = None, False
-        try:
-            if not self._recv.isConnected():
-                problem, lost = "lost the RTDE connection to the robot", True
-            else:
-                ts = self._recv.getTimestamp()
-                now = time.monotonic()
-                if ts != self._last_ts:
-                    self._last_ts, self._last_ts_change = ts, now
-                elif now - self._last_ts_change > self.c_cfg.stall_timeout_s:
-                    problem = f"robot data stalled for {now - self._last_ts_change:.1f} s"
-                bits = int(self._recv.getSafetyStatusBits())
-                if bits & (1 << PROTECTIVE_STOP_BIT):
-                    problem = "protective stop on the robot"
-                elif any(bits & (1 << b) for b in EMERGENCY_STOP_BITS):
-                    problem = "emergency stop on the robot"
-                elif any(bits & (1 << b) for b in FAULT_BITS):
-                    problem = f"robot safety fault (safety status bits {bits:#x})"
-        except RuntimeError as exc:
-            problem, lost = f"robot communication failed: {exc}", True
-        if problem is not None:
-            self._on_fault(problem, lost)
+    @property
+    def fault(self) -> str | None:
+        """The latched fault, or None."""
+        if self._local_fault is not None:
+            return self._local_fault
+        return self._link.fault if self._link is not None else None
 
-    def _on_fault(self, problem: str, link_lost: bool = False) -> None:
-        """Send one stop request (unless the link is gone), latch the fault, raise.
+    def _request(self, kind: str, *args):
+        if self._local_fault is not None:
+            raise RobotFault(self._local_fault)
+        if self._link is None:
+            raise ControllerError("the robot connection is closed")
+        return self._link.request(kind, *args)
 
-        Over a lost link nothing is sent: the client would block trying to reconnect, and a
-        UR controller stops the control script by itself when its RTDE client disappears."""
-        self.fault = problem
-        self._link_lost = link_lost
-        if not link_lost:
-            self._stop_now()
-        raise RobotFault(problem)
-
-    def _stop_now(self, end_script: bool = True) -> None:
-        """servoStop + stopJ; with ``end_script`` also stop the heartbeat and the script."""
-        if self._ctrl is None:
-            return
-        c = self._ctrl
-        calls = [c.servoStop, lambda: c.stopJ(2.0)]
-        if end_script:
-            if self._beat is not None:
-                self._beat.set()
-            calls.append(c.stopScript)
-        for call in calls:
-            try:
-                call()
-            except RuntimeError:
-                break
-
-    def _control(self):
-        if self._ctrl is None:
+    def _control(self) -> None:
+        if not self.execute:
             raise ControllerError("read-only robot connection (dry run): motion not sent")
-        return self._ctrl
 
     # ----------------------------------------------------------------- guards
     def _guard_joint_target(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ControllerError(f"joint target must be 6 finite values, got {q}")
+            raise ControllerError(f"joint target must be 6 finite values, got {q.tolist()}")
         ref = self._q_cmd if self._q_cmd is not None else self.joint_positions()
         q = np.clip(wrap_to_pi(q, ref), self.kin.lower, self.kin.upper)
         step = self.c_cfg.max_joint_speed * self.control_period_s
@@ -247,32 +186,35 @@ class UrRtdeRobot:
 
     # ----------------------------------------------------------------- Robot interface
     def joint_positions(self) -> np.ndarray:
-        self._check()
-        return np.array(self._recv.getActualQ())
+        # A servo answer carries the state: reuse it within half a period (the RTDE data
+        # changes once a period), which saves a round trip to the link per servo cycle.
+        if time.monotonic() - self._state_time > 0.5 * self.control_period_s:
+            self._store_state(self._request("state"))
+        return self._q.copy()
+
+    def _store_state(self, state) -> None:
+        self._q, self._state_time = np.array(state[0]), time.monotonic()
 
     def flange_pose(self) -> np.ndarray:
         return self.kin.poses(self.joint_positions())[0]
 
     def servo_joints(self, q: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self._control()
         q = self._guard_joint_target(q)
         self.check_workspace(q)
-        self._check()
-        c, cfg = self._control(), self.c_cfg
-        t0 = c.initPeriod()
-        try:
-            with self._lock:
-                c.servoJ(
-                    q.tolist(), 0.5, 0.5, self.control_period_s, cfg.servo_lookahead, cfg.servo_gain
-                )
-        except RuntimeError as exc:
-            self._on_fault(f"servoJ failed (robot connection lost?): {exc}", link_lost=True)
+        self.motions_sent += 1
+        self._store_state(self._request("servo", q.tolist()))
         self._q_cmd = q
-        c.waitPeriod(t0)
+        _sleep_until(t0 + self.control_period_s)
 
     def move_joints(self, q: np.ndarray, speed: float = 1.0, accel: float = 1.4) -> None:
         """moveJ, sent asynchronously so that health and the watchdog are served while it
         runs; returns when the arm has settled at ``q`` (within 2 mrad)."""
+        self._control()
         q = np.asarray(q, dtype=float)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ControllerError(f"joint target must be 6 finite values, got {q.tolist()}")
         q0 = self.joint_positions()
         q = np.clip(wrap_to_pi(q, q0), self.kin.lower, self.kin.upper)
         dist = float(np.max(np.abs(q - q0)))
@@ -280,67 +222,78 @@ class UrRtdeRobot:
             self.check_workspace(q0 + s * (q - q0))
         speed = min(speed, self.c_cfg.max_joint_speed)
         accel = min(accel, self.c_cfg.max_joint_accel)
-        c = self._control()
-        self._check()
-        try:
-            with self._lock:
-                c.servoStop()
-                ok = c.moveJ(q.tolist(), speed, accel, True)
-        except RuntimeError as exc:
-            self._on_fault(f"moveJ failed (robot connection lost?): {exc}", link_lost=True)
-        if not ok:
-            self._on_fault("the controller refused moveJ")
+        if not (speed > 0 and accel > 0):
+            raise ControllerError(f"moveJ needs speed and acceleration > 0, got {speed}, {accel}")
+        self.motions_sent += 1
+        self._request("move", q.tolist(), speed, accel)
         deadline = time.monotonic() + dist / speed + speed / accel + 3.0
         while True:
-            t0 = c.initPeriod()
-            q_now = self.joint_positions()  # checks health
-            if np.max(np.abs(q_now - q)) < 2e-3 and np.max(np.abs(self._recv.getActualQd())) < 1e-2:
+            t0 = time.perf_counter()
+            q_now, qd_now = self._request("state")
+            err = float(np.max(np.abs(np.asarray(q_now) - q)))
+            if err < 2e-3 and np.max(np.abs(qd_now)) < 1e-2:
                 break
             if time.monotonic() > deadline:
-                self._on_fault(
-                    f"moveJ did not reach its target (off by {np.max(np.abs(q_now - q)):.3f} rad)"
-                )
-            c.waitPeriod(t0)
+                self._request("stop")
+                self._local_fault = f"moveJ did not reach its target (off by {err:.3f} rad)"
+                raise RobotFault(self._local_fault)
+            _sleep_until(t0 + self.control_period_s)
         self._q_cmd = q
 
     def gripper(self, position: int, speed: int = 255, force: int = 150) -> None:
         if self.gripper_dev is None:
             raise ControllerError("no gripper configured")
-        self._check()
         self._control()
-        self.gripper_dev.move(position, speed, force)
+        self._request("state")  # health first: no gripper motion on a faulted arm
+        self.motions_sent += 1
+        try:
+            self.gripper_dev.move(position, speed, force)
+        except RobotFault as exc:
+            self._halt(str(exc))
 
     def gripper_holding(self) -> bool:
-        return self.gripper_dev is not None and self.gripper_dev.holding()
+        if self.gripper_dev is None:
+            return False
+        try:
+            return self.gripper_dev.holding()
+        except RobotFault as exc:
+            self._halt(str(exc))
+
+    def _halt(self, problem: str) -> None:
+        """A fault outside the link (the gripper socket): latch it, stop the arm, raise."""
+        self._local_fault = problem
+        if self._link is not None and self._link.fault is None:
+            with contextlib.suppress(RobotFault, ControllerError):
+                self._link.request("halt", problem)
+        raise RobotFault(problem)
 
     def hold(self, seconds: float) -> None:
-        """Stream the last target (kicks the watchdog, keeps checking health)."""
+        """Stream the last target (keeps the watchdog fed and health checked)."""
         if self._q_cmd is None:
             self._q_cmd = self.joint_positions()
         for _ in range(max(1, round(seconds / self.control_period_s))):
             self.servo_joints(self._q_cmd)
 
     def stop(self) -> None:
-        """Stop the motion; the session (script, watchdog) stays up for what follows."""
-        if self.fault is None:
-            self._stop_now(end_script=False)
+        """Stop the motion; the session (script, watchdog) stays up for what follows.
+        Does nothing once a fault is latched (the link already stopped the arm)."""
+        if self._link is not None and self.fault is None and self.execute:
+            with contextlib.suppress(RobotFault):
+                self._request("stop")
 
     def close(self) -> None:
         """Stop the script and disconnect (safe to call twice)."""
-        if self._beat is not None:
-            self._beat.set()
-            self._beat_thread.join(timeout=2.0)
-            self._beat = None
-        if self._ctrl is not None:
-            if self.fault is None:
-                self._stop_now()
-            if not self._link_lost:
-                with contextlib.suppress(RuntimeError):
-                    self._ctrl.disconnect()
-            self._ctrl = None
-        if getattr(self, "_recv", None) is not None:
-            with contextlib.suppress(RuntimeError):
-                self._recv.disconnect()
-            self._recv = None
+        if self._link is not None:
+            self._link.close()
+            self.dashboard_reply = self._link.dashboard_reply
+            self._link = None
         if self.gripper_dev is not None:
             self.gripper_dev.close()
+            self.gripper_dev = None
+
+
+def _sleep_until(t_end: float) -> None:
+    """Sleep until ``time.perf_counter()`` reaches ``t_end`` (the servo period)."""
+    delay = t_end - time.perf_counter()
+    if delay > 0:
+        time.sleep(delay)
