@@ -2,13 +2,15 @@
 
 observe -> hold still and accumulate -> detect and localise -> pre-grasp above the cube,
 aligned with its yaw -> descend -> close -> lift -> verify. Retries: a second observation pose
-when detection fails; one re-observe and retry when the grasp fails. Any failure ends with the
-arm retreating to a safe pose and a reason; nothing raises out of :meth:`GraspPolicy.run`.
+when detection fails; one re-observe and retry when the grasp fails. A failure ends with the
+arm retreating to a safe pose and a reason; a robot fault (or an unexpected error) ends with
+the arm stopped and nothing more sent. Nothing raises out of :meth:`GraspPolicy.run`.
 """
 
 from __future__ import annotations
 
 import math
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +46,16 @@ class PolicyConfig:
 
 @dataclass
 class PolicyResult:
+    """Outcome of one episode.
+
+    Attributes:
+        success: The cube was grasped, lifted and held.
+        phase: Phase the episode ended in (``done`` on success).
+        reason: Why it failed ("" on success).
+        aborted: A robot fault or an unexpected error stopped the arm (no retreat).
+        moved: At least one motion command was sent (False: refused before moving).
+    """
+
     success: bool
     phase: str
     reason: str = ""
@@ -52,7 +64,30 @@ class PolicyResult:
     tracking_rms_mm: float = 0.0
     max_joint_step_rad: float = 0.0
     aborted: bool = False
+    moved: bool = False
     log: list[str] = field(default_factory=list)
+
+
+class _MotionTracker:
+    """The robot, remembering whether any motion command returned (reached the robot)."""
+
+    MOTIONS = frozenset({"servo_joints", "move_joints", "gripper"})
+
+    def __init__(self, robot: Robot) -> None:
+        self._robot = robot
+        self.moved = False
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._robot, name)
+        if name not in self.MOTIONS:
+            return attr
+
+        def call(*args, **kwargs):
+            out = attr(*args, **kwargs)
+            self.moved = True
+            return out
+
+        return call
 
 
 def top_down(yaw: float) -> np.ndarray:
@@ -68,7 +103,8 @@ class GraspPolicy:
     def __init__(self, robot: Robot, events: EventSource, depth: DepthSource | None,
                  perception: CubePerception, ik: IKController, observe_q: list[np.ndarray],
                  safe_q: np.ndarray, config: PolicyConfig | None = None) -> None:  # fmt: skip
-        self.robot, self.events, self.depth, self.perception = robot, events, depth, perception
+        self.robot = _MotionTracker(robot)
+        self.events, self.depth, self.perception = events, depth, perception
         self.ik, self.observe_q, self.safe_q = ik, observe_q, safe_q
         self.c = config or PolicyConfig()
         self._track: list[float] = []
@@ -116,17 +152,34 @@ class GraspPolicy:
         return self._T_ft
 
     def _retreat(self, result: PolicyResult) -> None:
-        try:
-            T = self.robot.flange_pose() @ self._flange_tcp()
-            T[2, 3] = max(T[2, 3], 0.25)
-            self._move_tcp(T, self.c.speed)
-        except ControllerError as exc:
-            result.log.append(f"retreat lift skipped: {exc}")
-        try:
-            self.robot.move_joints(self.safe_q)
-        except ControllerError as exc:
-            result.log.append(f"retreat failed: {exc}")
-            self.robot.stop()
+        """Open, lift the TCP to >= 0.25 m, move to the safe pose. A robot fault on the way
+        ends the retreat (the arm is already stopped) and marks the result aborted. Nothing
+        to undo (no motion was sent yet): no retreat."""
+        if not self.robot.moved:
+            result.log.append("retreat skipped: nothing moved")
+            return
+        steps = (
+            ("open", lambda: self.robot.gripper(0)),
+            ("lift", self._retreat_lift),
+            ("safe pose", lambda: self.robot.move_joints(self.safe_q)),
+        )
+        for name, step in steps:
+            try:
+                step()
+            except RobotFault as exc:
+                result.aborted = True
+                result.reason = f"{result.reason}; retreat stopped by a robot fault: {exc}"
+                result.log.append(f"retreat ({name}) aborted: {exc}")
+                return
+            except ControllerError as exc:
+                result.log.append(f"retreat ({name}) skipped: {exc}")
+                if name == "safe pose":
+                    self.robot.stop()
+
+    def _retreat_lift(self) -> None:
+        T = self.robot.flange_pose() @ self._flange_tcp()
+        T[2, 3] = max(T[2, 3], 0.25)
+        self._move_tcp(T, self.c.speed)
 
     # -- phases -----------------------------------------------------------------------
     def _observe(self) -> CubePose | None:
@@ -167,44 +220,52 @@ class GraspPolicy:
             raise ControllerError("cube lost during lift")
 
     def run(self) -> PolicyResult:
-        """One episode. Returns a :class:`PolicyResult`; never raises."""
+        """One episode. Returns a :class:`PolicyResult`; never raises (an unexpected error
+        stops the arm and is reported in ``reason``, with its traceback in ``log``)."""
         result = PolicyResult(False, "observe")
         self._log = result.log
         self.phase = "observe"
+        try:
+            self._episode(result)
+        except Exception as exc:
+            result.success, result.aborted, result.phase = False, True, self.phase
+            result.reason = f"internal error in {self.phase}: {type(exc).__name__}: {exc}"
+            result.log.append(traceback.format_exc())
+            try:
+                self.robot.stop()
+            except Exception as stop_exc:  # the backend's own latch already stopped it
+                result.log.append(f"stop after the error failed: {stop_exc}")
+        if self._track:
+            result.tracking_rms_mm = float(np.sqrt(np.mean(np.square(self._track))) * 1e3)
+        result.max_joint_step_rad = self._max_step
+        result.moved = self.robot.moved
+        return result
+
+    def _episode(self, result: PolicyResult) -> None:
         for attempt in range(2):
             result.attempts = attempt + 1
             try:
                 self.phase = "observe"
                 cube = self._observe()
                 if cube is None:
-                    result.phase, result.reason = (
-                        "detect",
-                        "cube not found from any observation pose",
-                    )
+                    result.phase = "detect"
+                    result.reason = "cube not found from any observation pose"
                     break
                 result.cube = cube
                 self._grasp(cube)
                 result.success, result.phase, result.reason = True, "done", ""
-                break
+                return
             except RobotFault as exc:
                 # The arm stopped or is unreachable: no retreat, no retry, nothing more sent.
                 result.phase, result.reason = self.phase, f"robot fault: {exc}"
                 result.log.append(f"attempt {attempt + 1} aborted in {self.phase}: {exc}")
                 result.aborted = True
-                break
+                return
             except ControllerError as exc:
                 result.phase, result.reason = self.phase, str(exc)
                 result.log.append(f"attempt {attempt + 1} failed in {self.phase}: {exc}")
-                self.robot.gripper(0)
-                self._retreat(result)
-            except Exception as exc:
-                result.phase, result.reason = self.phase, f"{type(exc).__name__}: {exc}"
-                self.robot.stop()
-                break
-        if self._track:
-            result.tracking_rms_mm = float(np.sqrt(np.mean(np.square(self._track))) * 1e3)
-        result.max_joint_step_rad = self._max_step
-        if result.success or result.aborted:
-            return result
+                if attempt == 0:
+                    self._retreat(result)
+                    if result.aborted:
+                        return
         self._retreat(result)
-        return result

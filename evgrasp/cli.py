@@ -111,7 +111,15 @@ _COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one ``evgrasp: warning: ...`` line on stderr (no source excerpt)."""
+    sys.stderr.write(f"evgrasp: warning: {message}\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import warnings
+
+    warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], dict | None] = args.func
@@ -124,9 +132,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"evgrasp: error: {message}\n")
         return 2
+    code = 0
+    if isinstance(result, int):  # a command that only has an exit status
+        code, result = result, None
     if getattr(args, "json", False) and result is not None:
         print_json(result)
-    return 0
+    if isinstance(result, dict):
+        code = int(result.get("exit_code", 0))
+    return code
 
 
 if __name__ == "__main__":

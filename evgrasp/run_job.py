@@ -6,11 +6,21 @@ command); the policy runs against a :class:`DryRunRobot` that assumes perfect tr
 the emulated cameras rendered at the planned poses, and the planned motions are printed. With
 ``--execute`` and ``[robot] armed = true`` it moves the arm, after a confirmation on a terminal
 unless ``--yes``.
+
+Exit status (also ``exit_code`` in the JSON), for scripts:
+
+* 0: the grasp succeeded (dry run: the planned grasp succeeded);
+* 2: refused before moving: a bad configuration or argument, ``armed = false``, the robot
+  unreachable, or a target refused by the guards before anything was sent;
+* 3: a robot fault (protective / emergency stop, lost, stalled or crashed link) or an
+  unexpected error while moving; the arm was stopped and nothing more was sent;
+* 4: the grasp failed (cube not found, not held, ...); the arm retreated to the safe pose.
 """
 
 from __future__ import annotations
 
 import argparse
+import enum
 import sys
 import time
 
@@ -18,6 +28,24 @@ import numpy as np
 
 from evgrasp.config import ConfigError, RunConfig, load_config
 from evgrasp.io_utils import log
+
+
+class RunExit(enum.IntEnum):
+    """Exit status of ``evgrasp run`` (see the module docstring)."""
+
+    SUCCESS = 0
+    REFUSED = 2
+    FAULT = 3
+    FAILED = 4
+
+
+def run_exit(success: bool, aborted: bool, moved: bool) -> RunExit:
+    """The exit status of an outcome."""
+    if success:
+        return RunExit.SUCCESS
+    if aborted:
+        return RunExit.FAULT
+    return RunExit.FAILED if moved else RunExit.REFUSED
 
 
 class DryRunRobot:
@@ -208,13 +236,20 @@ def run_configured(cfg: RunConfig, execute: bool) -> dict:
         phase=result.phase,
         reason=result.reason,
         attempts=result.attempts,
+        aborted=result.aborted,
+        moved=result.moved,
         wall_seconds=time.perf_counter() - t0,
     )
+    if getattr(robot, "dashboard_reply", None) is not None:
+        out["dashboard_stop"] = robot.dashboard_reply
     if result.cube is not None:
         out["cube_position"] = np.round(result.cube.position, 4).tolist()
     if cfg.backend == "sim" and execute:
         out["cube_lift_m"] = twin.cube_lift()
-        out["success"] = out["success"] and out["cube_lift_m"] >= 0.1
+        if out["success"] and out["cube_lift_m"] < 0.1:
+            out.update(success=False, reason=f"cube lifted only {out['cube_lift_m']:.3f} m")
+    code = run_exit(out["success"], result.aborted, result.moved)
+    out.update(outcome=code.name.lower(), exit_code=int(code))
     return out
 
 
