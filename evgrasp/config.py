@@ -1,40 +1,55 @@
 """The deployment configuration (TOML) of ``evgrasp run``: which robot, gripper and cameras.
 
 Switching simulation and the real arm is one line: ``[robot] backend = "sim" | "ur_rtde"``.
-Every key is validated; an unknown key or a bad value is a :class:`ConfigError` naming it.
+Every value is checked when the file is loaded, before anything connects or moves: its type,
+that it is finite, and that it lies in the range below; an unknown key or a bad value is a
+:class:`ConfigError` naming the key, the value and the range. The smallest real-arm file is
 
 .. code-block:: toml
 
     [robot]
-    backend = "ur_rtde"          # "sim" | "ur_rtde"
-    host = "127.0.0.2"           # robot or `evgrasp ursim` address
-    armed = true                 # with --execute: allowed to move
-    max_joint_speed = 1.0        # [rad/s]
-    workspace_min = [-0.6, 0.15, 0.0]   # TCP box in the UR base frame [m]
-    workspace_max = [0.6, 0.85, 0.8]
+    backend = "ur_rtde"
+    host = "192.168.1.10"
 
-    [gripper]
-    backend = "robotiq_socket"   # "sim" | "robotiq_socket"
+Keys, defaults and ranges (``(a, b]``: a excluded):
 
-    [camera.event]
-    source = "emulated"          # "emulated" | "file" | "prophesee"
-    window_s = 2.0
+=============================  =====================  ==========================================
+key                            default                range / choices
+=============================  =====================  ==========================================
+[robot] backend                "sim"                  "sim", "ur_rtde"
+[robot] host                   (required: ur_rtde)    IP address or host name
+[robot] armed                  false                  true / false (with --execute: may move)
+[robot] frequency              500                    [1, 500] Hz (RTDE and servo rate)
+[robot] max_joint_speed        1.0                    (0, 3.14] rad/s (UR5e: 180 deg/s)
+[robot] max_joint_accel        1.4                    (0, 40] rad/s^2 (ur_rtde's moveJ limit)
+[robot] servo_lookahead        0.1                    [0.03, 0.2] s (ur_rtde's servoJ range)
+[robot] servo_gain             300                    [100, 2000] (ur_rtde's servoJ range)
+[robot] watchdog_hz            2.0                    0 (off) or [0.5, 500] Hz
+[robot] stall_timeout_s        0.5                    [0.01, 2] s (below ur_rtde's own 2.5 s)
+[robot] heartbeat_timeout_s    10                     [1, 60] s
+[robot] workspace_min/max      see controllers        3 finite numbers in [-2, 2] m, min < max
+[gripper] backend              follows [robot]        "sim" (sim only), "robotiq_socket", "none"
+[gripper] host                 [robot] host           IP address or host name
+[gripper] port                 63352                  [1, 65535]
+[gripper] timeout_s            2.0                    (0, 30] s
+[camera.event] source          "emulated"             "emulated", "file", "prophesee"
+[camera.event] path            ""                     an existing file (source = "file")
+[camera.event] window_s        2.0                    (0, 60] s
+[camera.depth] source          "emulated"             "emulated", "realsense", "none"
+[calibration] file             "" (model truth)       an existing OpenCV YAML file
+[scene] seed                   0                      [0, 4294967295]
+=============================  =====================  ==========================================
 
-    [camera.depth]
-    source = "emulated"          # "emulated" | "realsense" | "none"
-
-    [calibration]
-    file = ""                    # OpenCV YAML from `evgrasp calibrate` ("" = model truth)
-
-    [scene]
-    seed = 0                     # sim / emulated cameras; match `evgrasp ursim --seed`
+Relative paths are relative to the configuration file. The workspace box is in the UR base
+frame; the defaults are :data:`evgrasp.controllers.interfaces.WORKSPACE_MIN` / ``MAX``.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from evgrasp.controllers.ur_rtde_robot import UrRtdeConfig
@@ -80,26 +95,84 @@ class RunConfig:
 
 CHOICES = {
     ("robot", "backend"): ("sim", "ur_rtde"),
-    ("gripper", "backend"): ("sim", "robotiq_socket"),
+    ("gripper", "backend"): ("sim", "robotiq_socket", "none"),
     ("camera.event", "source"): ("emulated", "file", "prophesee"),
     ("camera.depth", "source"): ("emulated", "realsense", "none"),
 }
 
 
+@dataclass(frozen=True)
+class Range:
+    """Allowed values of a number: ``lo`` .. ``hi`` (``lo`` excluded when ``open_lo``),
+    or exactly 0 when ``zero_off`` (the feature is off)."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    open_lo: bool = False
+    zero_off: bool = False
+
+    def contains(self, v: float) -> bool:
+        if self.zero_off and v == 0:
+            return True
+        above = v > self.lo if self.open_lo else v >= self.lo
+        return above and v <= self.hi
+
+    def __str__(self) -> str:
+        text = f"{'(' if self.open_lo else '['}{_num(self.lo)}, {_num(self.hi)}]"
+        text += f" {self.unit}" if self.unit else ""
+        return f"0 (off) or {text}" if self.zero_off else text
+
+
+RANGES: dict[tuple[str, str], Range] = {
+    ("robot", "frequency"): Range(1, 500, "Hz"),
+    ("robot", "max_joint_speed"): Range(0, 3.14, "rad/s", open_lo=True),
+    ("robot", "max_joint_accel"): Range(0, 40, "rad/s^2", open_lo=True),
+    ("robot", "servo_lookahead"): Range(0.03, 0.2, "s"),
+    ("robot", "servo_gain"): Range(100, 2000),
+    ("robot", "watchdog_hz"): Range(0.5, 500, "Hz", zero_off=True),
+    ("robot", "stall_timeout_s"): Range(0.01, 2.0, "s"),
+    ("robot", "heartbeat_timeout_s"): Range(1, 60, "s"),
+    ("robot", "workspace_min"): Range(-2, 2, "m"),
+    ("robot", "workspace_max"): Range(-2, 2, "m"),
+    ("gripper", "port"): Range(1, 65535),
+    ("gripper", "timeout_s"): Range(0, 30, "s", open_lo=True),
+    ("camera.event", "window_s"): Range(0, 60, "s", open_lo=True),
+    ("scene", "seed"): Range(0, 2**32 - 1),
+}
+"""The range of every numeric key (the table in the module docstring)."""
+
+_HOST = re.compile(r"^[A-Za-z0-9._:-]{1,253}$")
+
+
+def _num(v) -> str:
+    """A plain number for messages (never ``np.float64(...)``)."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else str(v)
+    return repr(v)
+
+
 def _typed(section: str, key: str, value, default):
-    """``value`` converted to the type of ``default``, or ConfigError naming the key."""
+    """``value`` checked and converted to the type of ``default``; ConfigError naming it."""
     where = f"[{section}] {key}"
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"{where} must be true or false, got {value!r}")
+            raise ConfigError(f"{where} must be true or false, got {_num(value)}")
         return value
     if isinstance(default, int | float):
+        rng = RANGES.get((section, key))
+        within = f" in {rng}" if rng is not None else ""
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where} must be a number, got {value!r}")
-        if not math.isfinite(value) or (key not in ("seed",) and value < 0):
-            raise ConfigError(f"{where} must be a finite number >= 0, got {value!r}")
+            raise ConfigError(f"{where} must be a number{within}, got {_num(value)}")
         if isinstance(default, int) and not isinstance(value, int):
-            raise ConfigError(f"{where} must be an integer, got {value!r}")
+            raise ConfigError(f"{where} must be an integer{within}, got {_num(value)}")
+        if not math.isfinite(value) or (rng is not None and not rng.contains(value)):
+            allowed = str(rng) if rng is not None else "a finite number"
+            raise ConfigError(f"{where} = {_num(value)} is out of range: allowed {allowed}")
         return type(default)(value)
     if isinstance(default, tuple):
         if not (
@@ -107,13 +180,20 @@ def _typed(section: str, key: str, value, default):
             and len(value) == 3
             and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
         ):
-            raise ConfigError(f"{where} must be a list of 3 numbers [m], got {value!r}")
+            raise ConfigError(f"{where} must be a list of 3 numbers [m], got {_num(value)}")
+        rng = RANGES[(section, key)]
+        bad = [v for v in value if not (math.isfinite(v) and rng.contains(v))]
+        if bad:
+            shown = "[" + ", ".join(_num(v) for v in value) + "]"
+            raise ConfigError(f"{where} = {shown} is out of range: each value finite and in {rng}")
         return tuple(float(v) for v in value)
     if not isinstance(value, str):
-        raise ConfigError(f"{where} must be a string, got {value!r}")
+        raise ConfigError(f"{where} must be a string, got {_num(value)}")
     allowed = CHOICES.get((section, key))
     if allowed and value not in allowed:
         raise ConfigError(f"{where} = {value!r}; choose one of {', '.join(allowed)}")
+    if key == "host" and not _HOST.match(value):
+        raise ConfigError(f"{where} = {value!r} is not an IP address or host name")
     return value
 
 
@@ -131,31 +211,31 @@ def _section(raw: dict, section: str, defaults: dict) -> dict:
 
 
 def parse_config(raw: dict, path: str = "") -> RunConfig:
-    """Validate a parsed TOML document."""
+    """Validate a parsed TOML document (paths are not checked here: see :func:`load_config`)."""
     unknown = sorted(set(raw) - {"robot", "gripper", "camera", "calibration", "scene"})
     if unknown:
         raise ConfigError(f"unknown section [{unknown[0]}]")
     robot_defaults = {f.name: getattr(UrRtdeConfig(), f.name) for f in fields(UrRtdeConfig)}
     robot = _section(raw, "robot", {"backend": "sim", **robot_defaults})
     backend = robot.pop("backend", "sim")
+    if backend == "ur_rtde" and "host" not in robot:
+        raise ConfigError('[robot] host is required with backend = "ur_rtde"')
     ur = UrRtdeConfig(**robot)
     if any(lo >= hi for lo, hi in zip(ur.workspace_min, ur.workspace_max, strict=True)):
         raise ConfigError("[robot] workspace_min must be below workspace_max on every axis")
-    if ur.frequency <= 0:
-        raise ConfigError("[robot] frequency must be > 0")
     _section(raw, "camera", {})
-    gripper = GripperConfig(**_section(raw, "gripper", _defaults(GripperConfig)))
+    gripper_defaults = _defaults(GripperConfig)
+    gripper_defaults["backend"] = "sim" if backend == "sim" else "robotiq_socket"
+    gripper = GripperConfig(**{**gripper_defaults, **_section(raw, "gripper", gripper_defaults)})
     if backend == "sim" and gripper.backend != "sim":
         raise ConfigError('[gripper] backend must be "sim" with [robot] backend = "sim"')
     if backend == "ur_rtde" and gripper.backend == "sim":
         raise ConfigError('[gripper] backend "sim" needs [robot] backend = "sim"')
     if gripper.backend == "robotiq_socket" and not gripper.host:
-        gripper = GripperConfig(**{**gripper.__dict__, "host": ur.host})
+        gripper = replace(gripper, host=ur.host)
     event = EventCameraConfig(**_section(raw, "camera.event", _defaults(EventCameraConfig)))
     if event.source == "file" and not event.path:
         raise ConfigError('[camera.event] path is required with source = "file"')
-    if event.window_s <= 0:
-        raise ConfigError("[camera.event] window_s must be > 0")
     depth = DepthCameraConfig(**_section(raw, "camera.depth", _defaults(DepthCameraConfig)))
     calib = _section(raw, "calibration", {"file": ""}).get("file", "")
     seed = _section(raw, "scene", {"seed": 0}).get("seed", 0)
@@ -167,7 +247,8 @@ def _defaults(cls) -> dict:
 
 
 def load_config(path: str | Path) -> RunConfig:
-    """Read and validate a TOML file. Relative file paths in it are relative to the file."""
+    """Read and validate a TOML file. Relative file paths in it are relative to the file, and
+    every file it names must exist."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config file {p} does not exist")
@@ -178,16 +259,17 @@ def load_config(path: str | Path) -> RunConfig:
     cfg = parse_config(raw, str(p))
     base = p.resolve().parent
 
-    def rel(f: str) -> str:
-        return f if not f or Path(f).is_absolute() else str(base / f)
+    def rel(key: str, f: str) -> str:
+        if not f:
+            return f
+        full = f if Path(f).is_absolute() else str(base / f)
+        if not Path(full).is_file():
+            raise ConfigError(f"{key} = {f!r}: no such file ({full})")
+        return full
 
-    return RunConfig(
-        cfg.backend,
-        cfg.robot,
-        cfg.gripper,
-        EventCameraConfig(cfg.event.source, rel(cfg.event.path), cfg.event.window_s),
-        cfg.depth,
-        rel(cfg.calibration_file),
-        cfg.seed,
-        str(p),
+    return replace(
+        cfg,
+        event=replace(cfg.event, path=rel("[camera.event] path", cfg.event.path)),
+        calibration_file=rel("[calibration] file", cfg.calibration_file),
+        path=str(p),
     )
