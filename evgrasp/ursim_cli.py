@@ -9,8 +9,24 @@ import threading
 from evgrasp.io_utils import log
 
 
-def cmd_ursim(args: argparse.Namespace) -> None:
-    from evgrasp.controllers.ursim.server import UrSimServer
+def send_dashboard_line(host: str, line: str, timeout_s: float = 5.0) -> str:
+    """Send one line to a running emulator's (or robot's) dashboard; return the answer."""
+    import socket
+
+    with socket.create_connection((host, 29999), timeout=timeout_s) as sock:
+        f = sock.makefile("rwb", buffering=0)
+        f.readline()  # banner
+        f.write(line.encode() + b"\n")
+        return f.readline().decode(errors="replace").strip()
+
+
+def cmd_ursim(args: argparse.Namespace) -> int | None:
+    from evgrasp.controllers.ursim.server import UrSimServer, check_loopback
+
+    if args.send is not None:
+        reply = send_dashboard_line(check_loopback(args.host), args.send)
+        print(reply)
+        return 2 if reply.startswith("error") else None
 
     server = UrSimServer(args.host, seed=args.seed, log=log)
     done = threading.Event()
@@ -28,10 +44,23 @@ def cmd_ursim(args: argparse.Namespace) -> None:
         log("ursim stopped")
 
 
+def _seed(text: str) -> int:
+    value = int(text)
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"seed must be in 0..2**32-1, got {value}")
+    return value
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "ursim", help="loopback UR5e controller emulator for ur_rtde (rehearse a deployment)"
     )
     p.add_argument("--host", default="127.0.0.2", help="loopback address to bind (127.x.x.x)")
-    p.add_argument("--seed", type=int, default=0, help="scene seed (match the run config)")
+    p.add_argument("--seed", type=_seed, default=0, help="scene seed (match the run config)")
+    p.add_argument(
+        "--send",
+        metavar="LINE",
+        help="instead of serving: send one dashboard line to the emulator at --host and print "
+        "the answer (e.g. 'evgrasp status', 'evgrasp fault drop', 'evgrasp fault stall 2')",
+    )
     p.set_defaults(func=cmd_ursim)

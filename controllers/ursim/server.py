@@ -9,11 +9,13 @@ the command id arrives in ``input_int_register_0`` and arguments in
 ``input_double_register_0..``; ``output_int_register_0`` answers 1 (ready), 0 (busy) and 2
 (done). Real-time commands (servoJ, speedJ, watchdog) keep it at 1.
 
-Emulator-only dashboard commands (for tests and rehearsals), one line each:
-``evgrasp status`` (one JSON line: command counts, cube lift, stop latency),
-``evgrasp fault protective_stop``, ``evgrasp fault stall SECONDS`` (RTDE streams pause),
-``evgrasp fault drop`` (close every client connection). ``EVGRASP_URSIM_DEBUG=1`` logs every
-RTDE setup package and non-servo command to stderr.
+Emulator-only dashboard strings (for tests and rehearsals; lines sent to port 29999, e.g.
+with ``evgrasp ursim --host H --send "evgrasp status"``), one line each:
+``evgrasp status`` (one JSON line: command counts, RTDE sessions, script uploads, dashboard
+stops, cube lift, stop latency), ``evgrasp fault protective_stop``, ``evgrasp fault stall
+SECONDS`` (RTDE streams pause; 0 < SECONDS <= 60), ``evgrasp fault drop`` (close every client
+connection). A bad argument is answered with one ``error: ...`` line.
+``EVGRASP_URSIM_DEBUG=1`` logs every RTDE setup package and non-servo command to stderr.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import ipaddress
 import json
+import math
 import os
 import socket
 import struct
@@ -110,6 +113,10 @@ class UrSimServer:
         self.fault_time: float | None = None
         self.stop_latency_ms: float | None = None
         self.after_stop = 0
+        self.rtde_sessions = 0
+        self.script_uploads = 0
+        self.dashboard_stops = 0
+        self.gripper_moves = 0
         self.watchdog_hz = 0.0
         self.last_kick = 0.0
         self._listeners: list[socket.socket] = []
@@ -204,6 +211,10 @@ class UrSimServer:
             "commands_after_stop": self.after_stop,
             "program_running": self.program_running,
             "connections": self.connection_count(),
+            "rtde_sessions": self.rtde_sessions,
+            "script_uploads": self.script_uploads,
+            "dashboard_stops": self.dashboard_stops,
+            "gripper_moves": self.gripper_moves,
         }
 
     def protective_stop(self) -> None:
@@ -235,6 +246,8 @@ class UrSimServer:
         return s
 
     def _rtde(self, conn: socket.socket) -> None:
+        self.rtde_sessions += 1
+        self.log(f"rtde: client connected (session {self.rtde_sessions})")
         inputs: dict[int, rp.Recipe] = {}
         stream = {"recipe": None, "freq": 500.0, "on": False}
         send_lock = threading.Lock()
@@ -428,7 +441,8 @@ class UrSimServer:
             buf += chunk
 
     def _run_script(self, text: bytes) -> None:
-        self.log(f"script received ({len(text)} bytes); program running")
+        self.script_uploads += 1
+        self.log(f"script received ({len(text)} bytes, upload {self.script_uploads}); running")
         self.plant.stop()
         self.busy = None
         self.regs_out["output_int_register_0"] = 1
@@ -446,7 +460,11 @@ class UrSimServer:
             line = f.readline()
             if not line:
                 return
-            reply = self._dashboard_reply(line.decode(errors="replace").strip())
+            text = line.decode(errors="replace").strip()
+            try:
+                reply = self._dashboard_reply(text)
+            except Exception as exc:  # a bad line never kills the handler
+                reply = f"error: {type(exc).__name__}: {exc}"
             f.write(reply.encode() + b"\n")
 
     def _dashboard_reply(self, cmd: str) -> str:
@@ -469,6 +487,8 @@ class UrSimServer:
         if low == "stop":
             self.plant.stop()
             self.program_running = False
+            self.dashboard_stops += 1
+            self.log("dashboard: stop (program stopped)")
             return "Stopped"
         if low in ("power on", "brake release", "close safety popup", "play"):
             return {
@@ -485,14 +505,25 @@ class UrSimServer:
             self.protective_stop()
             return "ok"
         if low.startswith("evgrasp fault stall"):
-            seconds = float(low.split()[-1])
+            words = low.split()
+            try:
+                seconds = float(words[3]) if len(words) == 4 else math.nan
+            except ValueError:
+                seconds = math.nan
+            if not 0 < seconds <= 60:  # also refuses nan and inf
+                return "error: usage: evgrasp fault stall SECONDS (0 < SECONDS <= 60)"
             self.stall_until = time.monotonic() + seconds
-            self.log(f"fault: RTDE streams stall for {seconds} s")
+            self.log(f"fault: RTDE streams stall for {seconds:g} s")
             return "ok"
         if low == "evgrasp fault drop":
             self.log("fault: dropping every connection")
             threading.Timer(0.05, self.drop_connections).start()
             return "ok"
+        if low.startswith("evgrasp"):
+            return (
+                "error: evgrasp dashboard strings: evgrasp status | evgrasp fault "
+                "protective_stop | evgrasp fault stall SECONDS | evgrasp fault drop"
+            )
         return f"could not understand: '{cmd}'"
 
     # ------------------------------------------------------------------ gripper
@@ -503,9 +534,12 @@ class UrSimServer:
             if not line:
                 return
             words = line.decode(errors="replace").split()
-            if len(words) >= 3 and words[0] == "SET" and len(words) % 2 == 1:
-                for var, value in zip(words[1::2], words[2::2], strict=True):
+            pairs = list(zip(words[1::2], words[2::2], strict=False))
+            valid = all(v.isdigit() and int(v) <= 255 for _, v in pairs)
+            if len(words) >= 3 and words[0] == "SET" and len(words) % 2 == 1 and valid:
+                for var, value in pairs:
                     self.plant.gripper_set(var, int(value))
+                self.gripper_moves += any(var == "POS" for var, _ in pairs)
                 f.write(b"ack\n")
             elif len(words) == 2 and words[0] == "GET":
                 f.write(f"{words[1]} {self.plant.gripper_get(words[1])}\n".encode())
