@@ -30,9 +30,10 @@ def _kernels() -> dict:
     return {"evt2": numba.njit(cache=True, nogil=True)(_evt2_kernel)}
 
 
-def _evt2_kernel(w, out, time_high, seen_high, stats):  # pragma: no cover - compiled
+def _evt2_kernel(w, out, time_high, seen_high, max_step, stats):  # pragma: no cover - compiled
     """Decode EVT2 words into ``out``; stats = [n_off, n_on, n_high, n_trig, n_other,
-    n_cont, max_x, max_y, unsorted, bad_index]. Returns (n_events, time_high, seen)."""
+    n_cont, max_x, max_y, unsorted, bad_index, n_jumps, first_jump_index, first_jump_step].
+    Returns (n_events, time_high, seen). Wraps and jumps as in :func:`.time_jumps.unwrap`."""
     n = 0
     last_t = -1
     half = _HIGH_RANGE // 2
@@ -59,9 +60,16 @@ def _evt2_kernel(w, out, time_high, seen_high, stats):  # pragma: no cover - com
         elif k == 8:
             raw = v & 0x0FFFFFFF
             base = (time_high // _HIGH_RANGE) * _HIGH_RANGE
-            if seen_high and raw < (time_high % _HIGH_RANGE) - half:
+            step = raw - time_high % _HIGH_RANGE
+            if seen_high and step < -half and step + _HIGH_RANGE <= max_step:
                 base += _HIGH_RANGE
-            time_high = base + raw
+            new_high = base + raw
+            if seen_high and abs(new_high - time_high) > max_step:
+                if stats[10] == 0:
+                    stats[11] = i
+                    stats[12] = new_high - time_high
+                stats[10] += 1
+            time_high = new_high
             seen_high = True
             stats[2] += 1
         elif k == 0xA:
@@ -76,11 +84,14 @@ def _evt2_kernel(w, out, time_high, seen_high, stats):  # pragma: no cover - com
     return n, time_high, seen_high
 
 
-def decode_evt2(w: np.ndarray, time_high: int, seen_high: bool):
-    """Compiled EVT2 decode: (events, time_high, seen_high, stats) for uint32 words ``w``."""
+def decode_evt2(w: np.ndarray, time_high: int, seen_high: bool, max_step: int):
+    """Compiled EVT2 decode: (events, time_high, seen_high, stats) for uint32 words ``w``;
+    ``max_step`` is the largest plausible TIME_HIGH step (64 us units)."""
     out = np.empty(w.size, dtype=EVENT_DTYPE)
-    stats = np.zeros(10, dtype=np.int64)
+    stats = np.zeros(13, dtype=np.int64)
     stats[6] = stats[7] = -1
     stats[9] = -1
-    n, th, seen = _kernels()["evt2"](w, out, np.int64(time_high), seen_high, stats)
+    n, th, seen = _kernels()["evt2"](
+        w, out, np.int64(time_high), seen_high, np.int64(max_step), stats
+    )
     return out[:n], int(th), bool(seen), stats

@@ -141,6 +141,9 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
         "rate_hz_per_pixel": n / span_s / (info.width * info.height) if span_s > 0 else 0.0,
         "skipped_bytes": info.skipped_bytes,
         "reordered": info.reordered,
+        "time_jumps": info.time_jumps,
+        "first_time_jump_byte": info.first_time_jump_byte if info.time_jumps else None,
+        "header_note": info.header_note,
         "header": info.header,
     }
     if not args.json:
@@ -225,7 +228,8 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
 
 
 def _geometry_args(args: argparse.Namespace) -> dict:
-    return {"width": args.width, "height": args.height}
+    """Reader keywords from the common options (geometry, ``--strict``)."""
+    return {"width": args.width, "height": args.height, "strict": args.strict}
 
 
 def register_events(sub) -> None:
@@ -235,6 +239,11 @@ def register_events(sub) -> None:
     def common(q) -> None:
         q.add_argument("--width", type=int, help="sensor width if the header lacks it")
         q.add_argument("--height", type=int, help="sensor height if the header lacks it")
+        q.add_argument(
+            "--strict",
+            action="store_true",
+            help="time jumps that are not plausible counter wraps are errors, not warnings",
+        )
         q.add_argument("--json", action="store_true")
 
     q = ev.add_parser("info", help="format, geometry, count, time span, ON fraction, rate")

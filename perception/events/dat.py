@@ -1,7 +1,9 @@
 """Prophesee DAT (decoded CD events): ``%`` header (``% Version 2``, ``% Width``, ``% Height``,
 ...), then two bytes (event type, event size = 8), then records of uint32 t [us] and uint32
 packed x (bits 0-13), y (bits 14-27), p (bit 28). The 32-bit time wraps after about 71.6 min;
-records are in time order, so a fall-back is unwrapped.
+records are in time order, so a fall-back from near the top of the range to near zero is
+unwrapped; any other step over :data:`MAX_STEP_US` (4.5 min: DAT has no time words, only
+records, so quiet stretches are allowed) is a time jump (:mod:`.time_jumps`), kept and reported.
 """
 
 from __future__ import annotations
@@ -9,8 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.time_jumps import JumpLog, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
 
+MAX_STEP_US = 1 << 28
+"""Largest plausible step between consecutive DAT records [us]."""
 RECORD = np.dtype([("t", "<u4"), ("xyp", "<u4")])
 EVENT_TYPE_CD = 0x0C
 ACCEPTED_TYPES = (0x00, 0x0C)
@@ -20,16 +25,18 @@ class DatDecoder:
     """Stateful DAT decoder over record blocks."""
 
     def __init__(self) -> None:
-        self.last = 0
-        self.offset = 0
+        self.last = 0  # unwrapped time of the latest record
+        self.seen = False
+        self.records = 0
+        self.jumps = JumpLog()
 
     def decode(self, records: np.ndarray) -> np.ndarray:
         t = records["t"].astype(np.int64)
-        wraps = np.cumsum(np.diff(t, prepend=self.last) < -(1 << 31))
-        full = t + self.offset + wraps * (1 << 32)
+        full, idx, steps = unwrap(t, self.last, self.seen, 1 << 32, MAX_STEP_US)
+        self.jumps.add(idx, steps, self.records)
         if t.size:
-            self.offset += int(wraps[-1]) * (1 << 32)
-            self.last = int(t[-1])
+            self.last, self.seen = int(full[-1]), True
+        self.records += t.size
         xyp = records["xyp"]
         ev = np.empty(t.size, dtype=EVENT_DTYPE)
         ev["t"] = full

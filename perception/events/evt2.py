@@ -3,7 +3,9 @@
 CD_OFF (0) / CD_ON (1): timestamp LSBs ``(w >> 22) & 0x3F``, x ``(w >> 11) & 0x7FF``,
 y ``w & 0x7FF``. EV_TIME_HIGH (8): timestamp MSBs ``w & 0x0FFFFFFF``; t = MSB << 6 | LSB [us].
 EXT_TRIGGER (0xA), OTHERS (0xE) and CONTINUED (0xF) carry no CD events and are skipped.
-The 34-bit time (about 4.8 h) is unwrapped when TIME_HIGH falls back.
+The 34-bit time (about 4.8 h) is unwrapped when TIME_HIGH falls back from near the top of its
+range to near zero; other steps over :data:`~.time_jumps.MAX_STEP_US` are time jumps
+(:mod:`.time_jumps`): kept, counted, reported.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import numpy as np
 
 from evgrasp.perception.events import accel
 from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
 
 CD_OFF, CD_ON, TIME_HIGH, EXT_TRIGGER, OTHERS, CONTINUED = 0x0, 0x1, 0x8, 0xA, 0xE, 0xF
@@ -27,6 +30,7 @@ class Evt2Decoder:
         self.seen_high = False
         self.words = 0
         self.counts = {t: 0 for t in KNOWN_TYPES}
+        self.jumps = JumpLog()
 
     use_compiled = True
 
@@ -38,7 +42,7 @@ class Evt2Decoder:
         return self._decode_numpy(w)
 
     def _decode_compiled(self, w: np.ndarray) -> np.ndarray:
-        ev, th, seen, stats = accel.decode_evt2(w, self.time_high, self.seen_high)
+        ev, th, seen, stats = accel.decode_evt2(w, self.time_high, self.seen_high, MAX_STEP_US >> 6)
         if stats[9] >= 0:
             i = int(stats[9])
             raise EventError(
@@ -47,6 +51,9 @@ class Evt2Decoder:
             )
         for key, j in zip(KNOWN_TYPES, (0, 1, 2, 3, 4, 5), strict=True):
             self.counts[key] += int(stats[j])
+        if stats[10]:
+            self.jumps.add(np.array([stats[11]]), np.array([stats[12] << 6]), self.words)
+            self.jumps.count += int(stats[10]) - 1
         self.time_high, self.seen_high = th, seen
         self.max_x, self.max_y = int(stats[6]), int(stats[7])
         self.sorted = stats[8] == 0
@@ -73,13 +80,10 @@ class Evt2Decoder:
             for t in (EXT_TRIGGER, OTHERS, CONTINUED):
                 self.counts[t] += int(found[t])
         highs = (w[high_pos] & 0x0FFFFFFF).astype(np.int64)
-        if highs.size:
-            prev = np.concatenate(([self.time_high % _HIGH_RANGE], highs[:-1]))
-            fell = highs < prev - _HIGH_RANGE // 2
-            fell[0] &= self.seen_high  # the very first TIME_HIGH of a stream is no wrap
-            wraps = np.cumsum(fell)
-            base = (self.time_high // _HIGH_RANGE) * _HIGH_RANGE
-            highs = base + highs + wraps * _HIGH_RANGE
+        highs, idx, steps = unwrap(
+            highs, self.time_high, self.seen_high, _HIGH_RANGE, MAX_STEP_US >> 6
+        )
+        self.jumps.add(high_pos[idx], steps << 6, self.words)
         # Each CD word takes the latest TIME_HIGH before it (the one carried over from the
         # previous block before the first): count CD words per TIME_HIGH segment, repeat.
         table = np.concatenate(([self.time_high], highs)) << 6
@@ -115,21 +119,33 @@ _KNOWN_LUT[list(KNOWN_TYPES)] = True
 
 
 def encode(events: np.ndarray) -> np.ndarray:
-    """EVT 2.0 words for sorted events (a TIME_HIGH word wherever t >> 6 changes)."""
+    """EVT 2.0 words for sorted events: a TIME_HIGH word wherever t >> 6 changes (several, at
+    most :data:`~.time_jumps.MAX_STEP_US` apart, across a longer gap, as a sensor emits them)."""
     t = events["t"].astype(np.int64)
     if t.size and (t[0] < 0 or np.any(np.diff(t) < 0)):
         raise EventError("EVT2 writer needs events sorted by t with t >= 0")
+    n = t.size
     high = t >> 6
-    new_high = np.ones(t.size, dtype=bool)
-    new_high[1:] = high[1:] != high[:-1]
-    n_high = int(new_high.sum())
-    out = np.empty(t.size + n_high, dtype=np.uint32)
-    # Position of each CD word: after all TIME_HIGH words up to and including its own.
-    cd_pos = np.arange(t.size) + np.cumsum(new_high)
-    high_pos = cd_pos[new_high] - 1
-    out[high_pos] = (np.uint32(TIME_HIGH) << 28) | (high[new_high] & 0x0FFFFFFF).astype(np.uint32)
+    prev = np.concatenate(([0], high[:-1]))
+    dh = high - prev
+    max_step = MAX_STEP_US >> 6
+    n_high = np.where(dh > 0, -(-dh // max_step), 0)
+    if n:
+        n_high[0] = 1  # the stream's first TIME_HIGH sets the time, whatever its value
+    ends = np.cumsum(n_high + 1)
+    out = np.empty(int(ends[-1]) if n else 0, dtype=np.uint32)
+    start = ends - n_high - 1
+    ev_of = np.repeat(np.arange(n), n_high)
+    k = np.arange(ev_of.size) - np.repeat(np.cumsum(n_high) - n_high, n_high)
+    steps = n_high[ev_of]
+    value = np.where(
+        k == steps - 1,
+        high[ev_of],
+        prev[ev_of] + (k + 1) * (high[ev_of] - prev[ev_of]) // np.maximum(steps, 1),
+    )
+    out[start[ev_of] + k] = (np.uint32(TIME_HIGH) << 28) | (value & 0x0FFFFFFF).astype(np.uint32)
     kind = events["p"].astype(np.uint32) & 1
-    out[cd_pos] = (
+    out[start + n_high] = (
         (kind << 28)
         | ((t & 0x3F).astype(np.uint32) << 22)
         | ((events["x"].astype(np.uint32) & 0x7FF) << 11)
@@ -138,21 +154,11 @@ def encode(events: np.ndarray) -> np.ndarray:
     return out
 
 
-def _last_time_high(words: np.ndarray) -> int | None:
-    """Raw MSBs of the last TIME_HIGH word, scanning back from the end in small windows."""
-    for end in range(words.size, 0, -4096):
-        seg = words[max(0, end - 4096) : end]
-        k = np.flatnonzero((seg >> 28) == TIME_HIGH)
-        if k.size:
-            return int(seg[k[-1]] & 0x0FFFFFFF)
-    return None
-
-
 def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray:
     """Decode a block as two halves on a thread pool (numpy releases the GIL).
 
-    The second half starts from the last TIME_HIGH of the first half, found by a short backward
-    scan, so the halves are independent; the result equals ``decoder.decode(words)``.
+    The second half starts from the state after the first half (its TIME_HIGH words unwrapped
+    first), so the halves are independent; the result equals ``decoder.decode(words)``.
     """
     if words.size < 200_000 or (decoder.use_compiled and accel.available()):
         return decoder.decode(words)
@@ -160,12 +166,14 @@ def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray
     first, second = words[:mid], words[mid:]
     other = Evt2Decoder()
     other.time_high, other.seen_high = decoder.time_high, decoder.seen_high
-    raw = _last_time_high(first)
-    if raw is not None:
-        base = (decoder.time_high // _HIGH_RANGE) * _HIGH_RANGE
-        if decoder.seen_high and raw < decoder.time_high % _HIGH_RANGE - _HIGH_RANGE // 2:
-            base += _HIGH_RANGE
-        other.time_high, other.seen_high = base + raw, True
+    # The second half starts from the exact state after the first: unwrap its TIME_HIGH words
+    # (a cheap pass; the plausibility rules need every one of them, not just the last).
+    highs = (first[(first >> 28) == TIME_HIGH] & 0x0FFFFFFF).astype(np.int64)
+    if highs.size:
+        full, _, _ = unwrap(
+            highs, decoder.time_high, decoder.seen_high, _HIGH_RANGE, MAX_STEP_US >> 6
+        )
+        other.time_high, other.seen_high = int(full[-1]), True
     other.words = decoder.words + mid
     fa = pool.submit(decoder.decode, first)
     fb = pool.submit(other.decode, second)
@@ -178,4 +186,9 @@ def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray
     decoder.words = other.words
     for t in KNOWN_TYPES:
         decoder.counts[t] += other.counts[t]
+    if other.jumps.count:
+        if decoder.jumps.first_index < 0:
+            decoder.jumps.first_index = other.jumps.first_index
+            decoder.jumps.first_step_us = other.jumps.first_step_us
+        decoder.jumps.count += other.jumps.count
     return np.concatenate([a, b])

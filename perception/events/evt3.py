@@ -7,7 +7,9 @@ base x += 12), 0x5 VECT_8 (8 bits, base x += 8), 0x6 TIME_LOW (12 LSBs), 0x8 TIM
 t = (time_high << 12) | time_low [us].
 
 Time wrap: only TIME_HIGH counts. The 24-bit time wraps about every 16.8 s, seen as TIME_HIGH
-falling back by more than half its range. Real streams also carry small local decreases of
+falling back from near the top of its range to near zero; other steps over
+:data:`~.time_jumps.MAX_STEP_US` are time jumps (:mod:`.time_jumps`): kept, counted, reported.
+Real streams also carry small local decreases of
 TIME_LOW (about 12 us, from the sensor's readout order); these are NOT overflows (a decoder that
 treats every decrease as one stretches 8.8 ms of data to 54 ms). Events are returned in stream
 order; :func:`evgrasp.perception.events.io.iter_events` re-sorts the small inversions.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
 
 ADDR_Y, ADDR_X, VECT_BASE_X, VECT_12, VECT_8 = 0x0, 0x2, 0x3, 0x4, 0x5
@@ -47,6 +50,7 @@ class Evt3Decoder:
         self.pol = 0
         self.seen_high = False
         self.words = 0
+        self.jumps = JumpLog()
 
     def decode(self, words: np.ndarray) -> np.ndarray:
         w = words.astype(np.uint16, copy=False).astype(np.int64)
@@ -61,14 +65,8 @@ class Evt3Decoder:
             )
         is_high = kind == TIME_HIGH
         highs = w[is_high] & 0xFFF
-        if highs.size:
-            prev = np.concatenate(([self.high % _HIGH], highs[:-1]))
-            fell = highs < prev - _HIGH // 2
-            fell[0] &= self.seen_high  # the very first TIME_HIGH of a stream is no wrap
-            wraps = np.cumsum(fell)
-            full_high = (self.high // _HIGH) * _HIGH + highs + wraps * _HIGH
-        else:
-            full_high = highs
+        full_high, idx, steps = unwrap(highs, self.high, self.seen_high, _HIGH, MAX_STEP_US >> 12)
+        self.jumps.add(np.flatnonzero(is_high)[idx], steps << 12, self.words)
         high = _ffill(is_high, full_high, self.high)
         is_low = kind == TIME_LOW
         low = _ffill(is_low, w[is_low] & 0xFFF, self.low)
@@ -134,11 +132,11 @@ def encode(events: np.ndarray, prev_high: int = 0) -> np.ndarray:
     first = np.zeros(n, dtype=bool)
     if n:
         first[0] = True
-    # TIME_HIGH words. The decoder starts from 0 and sees a wrap when the 12-bit value falls
-    # by more than half its range, so steps of at most 2047 keep any time unambiguous.
+    # TIME_HIGH words. The decoder takes only small steps as plausible (a longer gap is
+    # filled with intermediate TIME_HIGH words, as a sensor would emit them).
     prev_high = np.concatenate(([prev_high], high[:-1]))
     dh = high - prev_high
-    n_high = np.where(first | (dh > 0), np.maximum(1, -(-dh // (_HIGH // 2 - 1))), 0)
+    n_high = np.where(first | (dh > 0), np.maximum(1, -(-dh // (MAX_STEP_US >> 12))), 0)
     new_low = first | (dh > 0) | (np.diff(low, prepend=low[:1] if n else low) != 0)
     new_y = first | (np.diff(y, prepend=y[:1] if n else y) != 0)
     per_event = n_high + new_low + new_y + 1

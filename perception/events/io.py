@@ -5,8 +5,13 @@
 
 Events always come back as :data:`~evgrasp.perception.events.types.EVENT_DTYPE`, sorted by t.
 Decoding is vectorised numpy in blocks; readers are strict: unknown event types, coordinates
-outside the geometry or impossible headers raise :class:`EventError`; a partial word at the end
-of a file is skipped with an :class:`EventFileWarning` that says how many bytes.
+outside the geometry, impossible headers, files that end inside their header, HDF5 / NPZ
+columns of the wrong type, range or order, and anything but a regular file raise
+:class:`EventError`. Damage that leaves the file readable is reported with an
+:class:`EventFileWarning` that says how much and where: a partial word at the end (bytes
+skipped), a binary byte in a ``%`` line (where the header ended), and time jumps that are not
+plausible counter wraps (count and byte offset of the first; :mod:`.time_jumps`), which
+``strict=True`` turns into an :class:`EventError`.
 
 evgrasp does not depend on expelliarmus (GPL-2.0, incompatible with evgrasp's Apache-2.0, and
 with the EVT 3.0 time-overflow bug described in :mod:`.evt3`) or faery; the decoders here are
@@ -36,7 +41,7 @@ from evgrasp.perception.events.raw_header import (
     header_geometry,
     parse_header,
 )
-from evgrasp.perception.events.types import EVENT_DTYPE
+from evgrasp.perception.events.types import EVENT_DTYPE, events_from_columns
 
 FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz")
 HOLDBACK_US = 4096
@@ -58,6 +63,9 @@ class EventFileInfo:
     header: dict[str, str] = field(default_factory=dict)
     skipped_bytes: int = 0
     reordered: int = 0
+    time_jumps: int = 0
+    first_time_jump_byte: int = -1
+    header_note: str = ""
 
 
 def _format_from_path(path: Path) -> str | None:
@@ -65,13 +73,26 @@ def _format_from_path(path: Path) -> str | None:
     return {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".npz": "npz"}.get(ext)
 
 
+def _regular_file(path: Path) -> None:
+    """Refuse what is not a regular file (a FIFO or device would block or never end)."""
+    if not path.exists():
+        raise EventError(f"{path}: no such file")
+    if path.is_dir():
+        raise EventError(f"{path}: is a folder, not an event file")
+    if not path.is_file():
+        raise EventError(f"{path}: not a regular file (a pipe or device?)")
+
+
 def _open_raw_header(path: Path) -> tuple[Header, int]:
+    _regular_file(path)
     size = path.stat().st_size
     if size == 0:
         raise EventError(f"{path}: empty file")
     with open(path, "rb") as f:
-        head = f.read(1 << 16)
-    return parse_header(head), size
+        try:
+            return parse_header(f), size
+        except EventError as exc:
+            raise EventError(f"{path}: {exc}") from None
 
 
 def detect_format(path: str | os.PathLike) -> str:
@@ -81,7 +102,10 @@ def detect_format(path: str | os.PathLike) -> str:
     if fmt:
         return fmt
     header, _ = _open_raw_header(p)
-    version = evt_version(header)
+    try:
+        version = evt_version(header)
+    except EventError as exc:
+        raise EventError(f"{path}: {exc}") from None
     if version is not None and version.startswith("2"):
         return "evt2"
     if version is not None and version.startswith("3"):
@@ -115,6 +139,7 @@ def iter_events(
     width: int | None = None,
     height: int | None = None,
     info_out: list | None = None,
+    strict: bool = False,
 ) -> Iterator[np.ndarray]:
     """Sorted chunks of about ``chunk`` events from an event file.
 
@@ -126,12 +151,10 @@ def iter_events(
         height: Sensor height.
         info_out: If a list is given, the file's :class:`EventFileInfo` is appended to it
             before the first chunk.
+        strict: Raise :class:`EventError` on time jumps instead of warning.
     """
     p = Path(path)
-    if not p.exists():
-        raise EventError(f"{path}: no such file")
-    if p.is_dir():
-        raise EventError(f"{path}: is a folder, not an event file")
+    _regular_file(p)
     if chunk <= 0:
         raise EventError(f"chunk must be positive, got {chunk}")
     fmt = format or detect_format(p)
@@ -163,8 +186,11 @@ def iter_events(
     payload = size - offset
     tail = payload % unit
     info = EventFileInfo(str(p), fmt, w, h, dict(header.fields), skipped_bytes=tail)
+    info.header_note = header.note
     if info_out is not None:
         info_out.append(info)
+    if header.note:
+        warnings.warn(f"{path}: {header.note}", EventFileWarning, stacklevel=2)
     if tail:
         warnings.warn(
             f"{path}: skipped {tail} trailing bytes (a truncated last word)",
@@ -186,6 +212,8 @@ def iter_events(
                 raise EventError(f"{path}: file shrank while reading")
             ev = evt2.decode_parallel(decoder, block, pool) if pool else decoder.decode(block)
             _check_bounds(ev, info, done, decoder)
+            if decoder.jumps.count > info.time_jumps:
+                _report_jumps(info, decoder.jumps, offset, unit, strict)
             done += count
             if not getattr(decoder, "sorted", False):
                 t = ev["t"]
@@ -211,6 +239,23 @@ def iter_events(
         yield prev
 
 
+def _report_jumps(info: EventFileInfo, jumps, offset: int, unit: int, strict: bool) -> None:
+    """Count new time jumps; warn at the first one (error when ``strict``)."""
+    first = info.time_jumps == 0
+    info.time_jumps = jumps.count
+    info.first_time_jump_byte = offset + jumps.first_index * unit
+    if not first:
+        return
+    message = (
+        f"{info.path}: time jumps by {jumps.first_step_us / 1e6:+.3f} s at byte "
+        f"{info.first_time_jump_byte}: not a plausible counter wrap (a damaged word?); "
+        "times kept as stored"
+    )
+    if strict:
+        raise EventError(message)
+    warnings.warn(message, EventFileWarning, stacklevel=3)
+
+
 def _check_bounds(ev: np.ndarray, info: EventFileInfo, first_unit: int, decoder=None) -> None:
     if not ev.size:
         return
@@ -232,11 +277,20 @@ def read_events(
     format: str | None = None,
     width: int | None = None,
     height: int | None = None,
+    strict: bool = False,
 ) -> tuple[np.ndarray, EventFileInfo]:
     """All events of a file, sorted by t, and what the reader found about it."""
     info_list: list[EventFileInfo] = []
     chunks = list(
-        iter_events(path, 4_000_000, format=format, width=width, height=height, info_out=info_list)
+        iter_events(
+            path,
+            4_000_000,
+            format=format,
+            width=width,
+            height=height,
+            info_out=info_list,
+            strict=strict,
+        )
     )
     if not chunks:
         events = np.zeros(0, dtype=EVENT_DTYPE)
@@ -350,19 +404,26 @@ def _read_hdf5(path: Path, width, height) -> tuple[np.ndarray, EventFileInfo]:
             missing = [c for c in ("t", "x", "y", "p") if c not in f]
             if missing:
                 raise EventError(f"{path}: not an evgrasp HDF5 file (missing {', '.join(missing)})")
-            n = f["t"].shape[0]
-            ev = np.empty(n, dtype=EVENT_DTYPE)
-            for c in ("t", "x", "y", "p"):
-                if f[c].shape != (n,):
-                    raise EventError(f"{path}: dataset {c} has shape {f[c].shape}, t has ({n},)")
-                ev[c] = f[c][...]
-            w = int(width if width is not None else f.attrs.get("width", 0))
-            h = int(height if height is not None else f.attrs.get("height", 0))
-    except OSError as exc:
+            if not all(isinstance(f[c], h5py.Dataset) for c in ("t", "x", "y", "p")):
+                raise EventError(f"{path}: t, x, y, p must be datasets")
+            ev = events_from_columns(str(path), {c: f[c][...] for c in ("t", "x", "y", "p")})
+            w, h = (_int_attr(path, f, k, v) for k, v in (("width", width), ("height", height)))
+    except EventError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise EventError(f"{path}: not a readable HDF5 file ({exc})") from None
     if not (0 < w <= MAX_SENSOR_SIDE and 0 < h <= MAX_SENSOR_SIDE):
         raise EventError(f"{path}: impossible or missing geometry {w}x{h}")
     return ev, EventFileInfo(str(path), "hdf5", w, h)
+
+
+def _int_attr(path: Path, f, key: str, override) -> int:
+    if override is not None:
+        return int(override)
+    value = np.asarray(f.attrs.get(key, 0))
+    if value.shape != () or value.dtype.kind not in "iu":
+        raise EventError(f"{path}: attribute {key} must be an integer, got {value!r}")
+    return int(value)
 
 
 def _write_hdf5(path: Path, chunks: Iterator[np.ndarray], width: int, height: int) -> None:

@@ -4,8 +4,10 @@ scalars ``width``, ``height``. Written by streaming, so files larger than memory
 from __future__ import annotations
 
 import os
+import struct
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -13,7 +15,7 @@ import numpy as np
 
 from evgrasp.io_utils import atomic_path
 from evgrasp.perception.events.errors import EventError
-from evgrasp.perception.events.types import EVENT_DTYPE
+from evgrasp.perception.events.types import EVENT_DTYPE, events_from_columns
 
 COLUMNS = ("t", "x", "y", "p")
 
@@ -66,21 +68,34 @@ def write_npz_stream(
 
 
 def read_npz(path: str | os.PathLike) -> tuple[np.ndarray, int, int]:
-    """Read an evgrasp NPZ: (events, width, height)."""
+    """Read an evgrasp NPZ: (events, width, height). Columns are validated
+    (:func:`~evgrasp.perception.events.types.events_from_columns`); nothing is unpickled."""
+    if not zipfile.is_zipfile(path):
+        raise EventError(f"{path}: not an NPZ file (no zip archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [c for c in (*COLUMNS, "width", "height") if c not in z.files]
             if missing:
                 raise EventError(f"{path}: not an evgrasp event NPZ (missing {', '.join(missing)})")
-            n = len(z["t"])
-            ev = np.empty(n, dtype=EVENT_DTYPE)
-            for c in COLUMNS:
-                col = z[c]
-                if len(col) != n:
-                    raise EventError(f"{path}: column {c} has {len(col)} values, t has {n}")
-                ev[c] = col
-            return ev, int(z["width"]), int(z["height"])
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        if isinstance(exc, EventError):
-            raise
+            ev = events_from_columns(str(path), {c: z[c] for c in COLUMNS})
+            size = [z[k] for k in ("width", "height")]
+            if any(v.shape != () or v.dtype.kind not in "iu" for v in size):
+                raise EventError(f"{path}: width and height must be integer scalars")
+            return ev, int(size[0]), int(size[1])
+    except EventError:
+        raise
+    except ValueError as exc:
+        if "pickle" in str(exc):  # object arrays: refused, and no hint to unpickle them
+            raise EventError(f"{path}: holds object arrays, not event columns") from None
+        raise EventError(f"{path}: not a readable NPZ file ({exc})") from None
+    except (
+        zipfile.BadZipFile,
+        NotImplementedError,  # zipfile: damaged version / compression fields
+        OSError,
+        EOFError,
+        KeyError,
+        OverflowError,
+        struct.error,
+        zlib.error,
+    ) as exc:
         raise EventError(f"{path}: not a readable NPZ file ({exc})") from None

@@ -9,40 +9,82 @@ Geometry comes from ``% format EVT2;height=480;width=640``, ``% geometry 640x480
 
 from __future__ import annotations
 
+import io
 import re
 from dataclasses import dataclass, field
+from typing import BinaryIO
 
 from evgrasp.perception.events.errors import EventError
 
-MAX_HEADER_BYTES = 1 << 16
+MAX_HEADER_BYTES = 1 << 20
+"""A header longer than this (1 MiB) is refused: no event file has one."""
 MAX_SENSOR_SIDE = 2048  # EVT2/EVT3 coordinates have 11 bits
+_READ = 1 << 16
+_NOT_TEXT = re.compile(rb"[^\x20-\x7e\t\r]")
+
+
+class HeaderWarning(UserWarning):
+    """The header ended in an unusual way (a binary byte in a ``%`` line); says where."""
 
 
 @dataclass
 class Header:
-    """Parsed header: ``lines`` in order, ``fields`` by key, and its size in bytes."""
+    """Parsed header: ``lines`` in order, ``fields`` by key, and its size in bytes.
+
+    ``note`` says why the header ended early ("" when it ended normally)."""
 
     lines: list[str] = field(default_factory=list)
     fields: dict[str, str] = field(default_factory=dict)
     size: int = 0
+    note: str = ""
 
 
-def parse_header(data: bytes) -> Header:
-    """Parse the ``%`` header at the start of ``data`` (the first bytes of a file)."""
+def parse_header(data: bytes | BinaryIO) -> Header:
+    """Parse the ``%`` header at the start of a file (an open binary file or its bytes).
+
+    Every line that starts with ``%`` is header, however long, up to ``% end`` or the first
+    line that does not start with ``%``. A ``%`` line holding a byte that is not printable
+    ASCII is event data that happens to start with 0x25: the header ends before it, and
+    ``note`` says so. Raises :class:`EventError` when the file ends inside a header line or
+    the header exceeds :data:`MAX_HEADER_BYTES`.
+    """
+    f = io.BytesIO(data) if isinstance(data, bytes | bytearray) else data
+    buf = f.read(_READ)
     h = Header()
     pos = 0
-    while pos < len(data) and data[pos : pos + 1] == b"%":
-        end = data.find(b"\n", pos, pos + 4096)
-        if end < 0:
+    while True:
+        if pos >= len(buf):
+            more = f.read(_READ)
+            if not more:
+                break  # the file is all header
+            buf += more
+        if buf[pos : pos + 1] != b"%":
             break
-        raw = data[pos:end]
-        try:
-            line = raw.decode("ascii")
-        except UnicodeDecodeError:
-            break  # binary data that happens to start with '%'
-        if not line.isprintable() and not all(c.isprintable() or c in "\r\t" for c in line):
+        # The end of this line, or the first byte that cannot be header text.
+        while True:
+            nl = buf.find(b"\n", pos)
+            bad = _NOT_TEXT.search(buf, pos, nl if nl >= 0 else len(buf))
+            if nl >= 0 or bad is not None:
+                break
+            if len(buf) - pos > MAX_HEADER_BYTES:
+                raise EventError(f"header is longer than {MAX_HEADER_BYTES >> 20} MiB")
+            more = f.read(_READ)
+            if not more:
+                raise EventError(
+                    f"file ends inside its header (the line at byte {pos} has no end): "
+                    "truncated file"
+                )
+            buf += more
+        if bad is not None:
+            h.note = (
+                f"header ends at byte {pos}: the line there starts with '%' but holds binary "
+                f"byte 0x{buf[bad.start()]:02X} at byte {bad.start()} (read as events)"
+            )
             break
-        pos = end + 1
+        line = buf[pos:nl].decode("ascii")
+        pos = nl + 1
+        if pos > MAX_HEADER_BYTES:
+            raise EventError(f"header is longer than {MAX_HEADER_BYTES >> 20} MiB")
         text = line[1:].strip()
         h.lines.append(line.rstrip("\r"))
         if text == "end":
@@ -50,8 +92,6 @@ def parse_header(data: bytes) -> Header:
         if text:
             key, _, value = text.partition(" ")
             h.fields[key] = value.strip()
-        if pos > MAX_HEADER_BYTES:
-            raise EventError("header is longer than 64 KiB: not an event file")
     h.size = pos
     return h
 
@@ -99,7 +139,10 @@ def _checked(width: int, height: int) -> tuple[int, int]:
 def evt_version(h: Header) -> str | None:
     """``"2.0"``, ``"3.0"`` or None from ``% evt`` or ``% format``."""
     if "evt" in h.fields:
-        return h.fields["evt"].split()[0]
+        words = h.fields["evt"].split()
+        if not words:
+            raise EventError("header line '% evt' has no version (expected 2.0 or 3.0)")
+        return words[0]
     fmt = h.fields.get("format", "").upper()
     if fmt.startswith("EVT2"):
         return "2.0"

@@ -19,3 +19,47 @@ def make_events(t, x, y, p) -> np.ndarray:
     ev = np.empty(len(t), dtype=EVENT_DTYPE)
     ev["t"], ev["x"], ev["y"], ev["p"] = t, x, y, p
     return ev
+
+
+def events_from_columns(source: str, columns: dict[str, np.ndarray]) -> np.ndarray:
+    """Validated events from stored columns ``t``, ``x``, ``y``, ``p`` (HDF5, NPZ, ...).
+
+    Checks, each a :class:`~evgrasp.perception.events.errors.EventError` naming ``source``
+    and the column: one dimension and equal lengths; integer types (``p`` may be bool);
+    t >= 0 and sorted; 0 <= x, y < 65536; p in {0, 1}. Nothing is cast silently.
+    """
+    from evgrasp.perception.events.errors import EventError
+
+    n = None
+    for c in ("t", "x", "y", "p"):
+        col = columns[c]
+        if col.ndim != 1:
+            raise EventError(f"{source}: column {c} has shape {col.shape}, expected (N,)")
+        if n is not None and col.shape[0] != n:
+            raise EventError(f"{source}: column {c} has {col.shape[0]} values, t has {n}")
+        n = col.shape[0] if n is None else n
+        kind = col.dtype.kind
+        if not (kind in "iu" or (c == "p" and kind == "b")):
+            raise EventError(f"{source}: column {c} has type {col.dtype}, expected integers")
+    t = columns["t"]
+    if n:
+        if t.dtype.kind == "u" and t.dtype.itemsize == 8 and int(t.max()) >= 1 << 63:
+            raise EventError(f"{source}: column t holds values beyond int64")
+        t = t.astype(np.int64)
+        if int(t.min()) < 0:
+            i = int(np.argmax(t < 0))
+            raise EventError(f"{source}: t[{i}] = {int(t[i])} is negative")
+        down = np.flatnonzero(t[1:] < t[:-1])
+        if down.size:
+            i = int(down[0])
+            raise EventError(
+                f"{source}: t is not sorted ({down.size} decreases; first t[{i + 1}] = "
+                f"{int(t[i + 1])} < t[{i}] = {int(t[i])})"
+            )
+        for c, hi in (("x", 1 << 16), ("y", 1 << 16), ("p", 2)):
+            col = columns[c].astype(np.int64)
+            bad = (col < 0) | (col >= hi)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise EventError(f"{source}: {c}[{i}] = {int(col[i])} is outside 0..{hi - 1}")
+    return make_events(t, columns["x"], columns["y"], columns["p"])
