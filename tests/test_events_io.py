@@ -154,7 +154,7 @@ def test_bad_files_raise_clear_errors(tmp_path, rng) -> None:
     assert np.array_equal(back, good) and info.skipped_bytes == 3
     with pytest.raises(EventError, match="no such file"):
         read_events(tmp_path / "missing.raw")
-    with pytest.raises(EventError, match=r"not a readable|not an evgrasp"):
+    with pytest.raises(EventError, match=r"not a readable|not an evgrasp|not an NPZ"):
         (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04garbage")
         read_events(tmp_path / "bad.npz")
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import signal
 import socket
@@ -72,11 +73,20 @@ def _config(tmp_path: Path, host: str, backend: str = "ur_rtde", **robot) -> Pat
     for key, value in robot.items():
         lines = [ln for ln in text.splitlines() if not ln.startswith(f"{key} =")]
         i = lines.index("[robot]")
-        lines.insert(i + 1, f"{key} = {json.dumps(value)}")
+        lines.insert(i + 1, f"{key} = {_toml(value)}")
         text = "\n".join(lines) + "\n"
     path = tmp_path / f"{backend}.toml"
     path.write_text(text)
     return path
+
+
+def _toml(value) -> str:
+    """A TOML literal (json.dumps writes NaN, which TOML spells nan)."""
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)  # nan, inf, -inf
+    return json.dumps(value)
 
 
 def _run(config: Path, *flags: str, timeout: float = 240) -> tuple[int, dict | None, str]:
@@ -119,7 +129,8 @@ def test_dry_run_sends_no_motion(emulator, tmp_path):
 def test_target_outside_workspace_is_refused_before_sending(emulator, tmp_path):
     cfg = _config(tmp_path, emulator.host, workspace_max=[0.6, 0.85, 0.2])
     rc, res, err = _run(cfg, "--execute", "--yes")
-    assert rc == 0, err
+    assert rc == 2, err  # refused before moving
+    assert res["outcome"] == "refused" and not res["moved"]
     assert not res["success"] and "outside the workspace" in res["reason"]
     assert emulator.status()["motion_commands"] == 0
 
@@ -191,6 +202,138 @@ def test_stalled_stream_is_a_fault(emulator, tmp_path):
     assert not res["success"] and "stalled" in res["reason"]
 
 
+# Moments of a run, read from the emulator's counters (see the ursim status): the first moveJ
+# (observation), the accumulation hold (servoJ streaming in place), the pre-grasp path (after
+# the gripper opened), the gripper closing, the lift after it.
+PHASES = {
+    "movej": lambda st, _: st["commands"].get("moveJ", 0) >= 1,
+    "hold": lambda st, _: st["commands"].get("servoJ", 0) >= 200 and st["gripper_moves"] == 0,
+    "pregrasp": lambda st, _: st["gripper_moves"] >= 1 and st["commands"].get("servoJ", 0) > 1100,
+    "close": lambda st, _: st["gripper_moves"] >= 2,
+    "lift": lambda st, at_close: (
+        at_close is not None and st["commands"].get("servoJ", 0) > at_close + 250
+    ),
+}
+
+
+def _wait_for_phase(em: Emulator, run: subprocess.Popen, phase: str, timeout: float = 120) -> dict:
+    t_end, at_close = time.monotonic() + timeout, None
+    while True:
+        st = em.status()
+        if at_close is None and st["gripper_moves"] >= 2:
+            at_close = st["commands"].get("servoJ", 0)
+        if PHASES[phase](st, at_close):
+            return st
+        if run.poll() is not None:
+            out, err = run.communicate()
+            pytest.fail(f"the run ended before {phase}: {out[-300:]} {err[-300:]}")
+        assert time.monotonic() < t_end, f"the run never reached {phase}"
+        time.sleep(0.02)
+
+
+def _fault_run(tmp_path, phase: str, fault: str, delay: float = 0.0):
+    """Run the grasp, inject ``fault`` at ``phase`` (+ ``delay`` s); returns what happened."""
+    em = Emulator()
+    run = _start_run(_config(tmp_path, em.host))
+    try:
+        before = _wait_for_phase(em, run, phase)
+        time.sleep(delay)
+        t0 = time.monotonic()
+        if fault == "kill":
+            em.proc.kill()
+        elif fault == "stall":
+            assert em.ask("evgrasp fault stall 4") == "ok"
+        else:
+            assert em.ask(f"evgrasp fault {fault}") == "ok"
+        out, err = run.communicate(timeout=60)
+        elapsed = time.monotonic() - t0
+        after = em.status() if fault != "kill" else None
+    finally:
+        run.kill()
+        em.stop()
+    lines = out.strip().splitlines()
+    assert lines, f"no JSON: {err[-1500:]}"
+    return run.returncode, json.loads(lines[-1]), err, before, after, elapsed
+
+
+def _assert_clean_fault(rc, res, err, before, after, fault: str) -> None:
+    assert rc == 3, (rc, res, err[-800:])
+    assert res["outcome"] == "fault" and not res["success"] and res["aborted"]
+    assert "Traceback" not in err and "Segmentation" not in err
+    if after is not None:
+        # No reconnect and no second control script, whatever the fault.
+        assert after["rtde_sessions"] == before["rtde_sessions"] == 2
+        assert after["script_uploads"] == before["script_uploads"] == 1
+        assert not after["program_running"]
+    if fault == "drop":
+        assert "connection" in res["reason"], res["reason"]
+        assert res.get("dashboard_stop") == "Stopped"
+    if fault == "protective_stop":
+        assert "protective stop" in res["reason"]
+        assert after["stop_latency_ms"] is not None and after["stop_latency_ms"] < 100
+        assert after["commands_after_stop"] == 0
+    if fault == "stall":
+        assert "stalled" in res["reason"], res["reason"]
+
+
+@pytest.mark.parametrize(
+    ("phase", "delay"),
+    [("movej", 0.0), ("pregrasp", 0.3)]
+    + [
+        pytest.param(p, d, marks=pytest.mark.slow)
+        for p, d in [("movej", 0.4), ("hold", 0.0), ("hold", 0.8), ("pregrasp", 1.2),
+                     ("close", 0.0), ("close", 0.2), ("lift", 0.0), ("lift", 0.6)]
+    ],
+)  # fmt: skip
+def test_dropped_link_is_a_clean_fault_without_reconnect(tmp_path, phase, delay):
+    rc, res, err, before, after, elapsed = _fault_run(tmp_path, phase, "drop", delay)
+    print(f"drop at {phase}+{delay}s: exit {rc} after {elapsed:.2f} s: {res['reason']}")
+    _assert_clean_fault(rc, res, err, before, after, "drop")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("phase", ["movej", "hold", "pregrasp", "close", "lift"])
+@pytest.mark.parametrize("fault", ["protective_stop", "stall", "drop", "kill"])
+def test_every_fault_at_every_phase(tmp_path, fault, phase):
+    rc, res, err, before, after, elapsed = _fault_run(tmp_path, phase, fault)
+    print(f"{fault} at {phase}: exit {rc} after {elapsed:.2f} s: {res['reason']}")
+    _assert_clean_fault(rc, res, err, before, after, fault)
+    if fault == "kill":
+        assert elapsed < 3.0
+
+
+def test_link_process_crash_is_contained(emulator):
+    """A vendor crash (here: SIGSEGV sent to the link process) becomes a RobotFault."""
+    from evgrasp.controllers.errors import RobotFault
+    from evgrasp.controllers.ur_rtde_robot import UrRtdeConfig, UrRtdeRobot
+
+    robot = UrRtdeRobot(UrRtdeConfig(host=emulator.host, armed=True), execute=True)
+    try:
+        q = robot.joint_positions()
+        os.kill(robot._link.pid, signal.SIGSEGV)
+        time.sleep(0.2)
+        with pytest.raises(RobotFault, match=r"link process died.*SIGSEGV"):
+            for _ in range(50):
+                robot.servo_joints(q)
+        assert robot._link.dashboard_reply == "Stopped"
+        with pytest.raises(RobotFault):  # latched: nothing more is sent
+            robot.servo_joints(q)
+    finally:
+        robot.close()
+    st = emulator.status()
+    assert not st["program_running"] and st["dashboard_stops"] == 1
+
+
+def test_dashboard_answers_bad_arguments_and_keeps_serving(emulator):
+    for line in ("evgrasp fault stall abc", "evgrasp fault stall nan", "evgrasp fault stall",
+                 "evgrasp fault stall -1", "evgrasp fault melt"):  # fmt: skip
+        assert emulator.ask(line).startswith("error:"), line
+    assert emulator.status()["connections"] == 1  # the handler threads are still alive
+    out = subprocess.run(_cli("ursim", "--host", emulator.host, "--send", "evgrasp status"),
+                         capture_output=True, text=True, cwd=TMP, timeout=60)  # fmt: skip
+    assert out.returncode == 0 and json.loads(out.stdout)["motion_commands"] == 0
+
+
 def _threads_and_sockets() -> tuple[int, int]:
     sockets = 0
     for fd in os.listdir("/proc/self/fd"):
@@ -253,6 +396,22 @@ def test_bad_config_is_a_one_line_error(tmp_path, edit, message):
     assert rc == 2
     assert message in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "robot",
+    [{"workspace_min": [math.nan] * 3}, {"max_joint_speed": 0.0}, {"servo_gain": 1e6},
+     {"stall_timeout_s": 1e9}, {"frequency": 1e9}],
+    ids=["nan-workspace", "zero-speed", "huge-gain", "huge-stall", "huge-frequency"],
+)  # fmt: skip
+def test_bad_config_values_never_reach_the_robot(emulator, tmp_path, robot):
+    cfg = _config(tmp_path, emulator.host, **robot)
+    rc, res, err = _run(cfg, "--execute", "--yes", timeout=120)
+    assert rc == 2 and res is None, err
+    key = next(iter(robot))
+    assert f"[robot] {key}" in err and "out of range" in err and len(err.strip().splitlines()) == 1
+    st = emulator.status()
+    assert st["rtde_sessions"] == 0 and st["script_uploads"] == 0 and st["motion_commands"] == 0
 
 
 def test_missing_config_and_unarmed_execute(tmp_path):
