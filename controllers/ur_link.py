@@ -135,7 +135,7 @@ class _Link:
         except Exception as exc:
             lost = self.health()[1]
             if lost:
-                problem = f"lost the connection to the robot during {name} ({exc})"
+                problem = f"lost the connection to the robot during {name} (not reconnected; {exc})"
             else:
                 problem = f"the robot refused {name} ({exc})"
             self.latch(problem, lost)
