@@ -1,8 +1,10 @@
 """evgrasp: event-camera static perception and transparent-object grasping with a UR5e.
 
-Importing evgrasp picks a headless OpenGL backend for MuJoCo when none is set and there is no
-display (EGL; Mesa provides it without a GPU), so rendering works on servers and in CI. This must
-happen before :mod:`mujoco` is first imported, which is why it lives here.
+Importing evgrasp registers its Gymnasium environments (``evgrasp/TransparentCubeGrasp-v0``;
+imports Gymnasium's registry, not MuJoCo) and picks a headless OpenGL backend for MuJoCo when
+none is set and there is no display (EGL; Mesa provides it without a GPU), so rendering works
+on servers and in CI. The backend must be chosen before :mod:`mujoco` is first imported, which
+is why it lives here.
 """
 
 from __future__ import annotations
@@ -35,3 +37,7 @@ def _choose_gl_backend() -> None:
 
 
 _choose_gl_backend()
+
+from evgrasp.envs.registration import register_envs  # noqa: E402  (after the GL choice)
+
+register_envs()

@@ -10,9 +10,11 @@ import argparse
 import gymnasium as gym
 import numpy as np
 
-import evgrasp.envs  # noqa: F401  (registers the environment on Gymnasium < 1.0 style set-ups)
+import evgrasp
 from evgrasp.io_utils import write_png
 from evgrasp.perception.events.accumulate import binary_frame
+
+gym.register_envs(evgrasp)  # registered by the import; this marks it used
 
 
 def main() -> None:

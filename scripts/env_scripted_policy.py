@@ -14,10 +14,12 @@ import time
 
 import gymnasium as gym
 
-import evgrasp.envs  # noqa: F401
+import evgrasp
 from evgrasp.controllers.env_policy import ScriptedEnvPolicy, run_env_episode
 from evgrasp.io_utils import print_json
 from evgrasp.progress import Progress
+
+gym.register_envs(evgrasp)  # registered by the import; this marks it used
 
 
 def main() -> None:

@@ -14,27 +14,24 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import evgrasp.envs  # noqa: F401  (registers on editable installs too)
+import evgrasp  # noqa: F401  (registers the environments)
 from evgrasp.envs.errors import EnvError, SceneError
-from evgrasp.gym_registration import ENV_ID, MAX_EPISODE_STEPS
+from evgrasp.envs.registration import ENV_ID, MAX_EPISODE_STEPS
 
 
-def _editable() -> bool:
-    """True when evgrasp is imported from a source tree (editable install), not site-packages;
-    only regular installs ship the start-up hook."""
-    import site
-
-    import evgrasp
-
-    here = Path(evgrasp.__file__).resolve()
-    return not any(here.is_relative_to(Path(p).resolve()) for p in site.getsitepackages())
-
-
-@pytest.mark.skipif(_editable(), reason="the start-up hook is installed by regular installs only")
-def test_plain_gym_make_without_importing_evgrasp():
+@pytest.mark.parametrize(
+    ("prelude", "env_id"),
+    [
+        ("import evgrasp", ENV_ID),
+        ("import evgrasp; gym.register_envs(evgrasp)", ENV_ID),
+        ("", f"evgrasp:{ENV_ID}"),  # Gymnasium imports the module named before the colon
+    ],
+    ids=["import", "register_envs", "module-prefix"],
+)
+def test_registration_the_ecosystem_way(prelude: str, env_id: str):
     code = (
-        "import sys, gymnasium as gym\n"
-        f"env = gym.make({ENV_ID!r}, obs_mode='state')\n"
+        f"import gymnasium as gym\n{prelude}\n"
+        f"env = gym.make({env_id!r}, obs_mode='state')\n"
         "obs, _ = env.reset(seed=0)\n"
         f"assert env.spec.max_episode_steps == {MAX_EPISODE_STEPS}\n"
         "print(sorted(obs))\n"
@@ -45,9 +42,15 @@ def test_plain_gym_make_without_importing_evgrasp():
     assert "cube_pose" in out.stdout
 
 
-def test_entry_point_is_declared():
-    eps = metadata.entry_points(group="gymnasium.envs")
-    assert any(ep.value == "evgrasp.gym_registration:register_envs" for ep in eps)
+def test_no_start_up_hook_is_installed():
+    """No evgrasp .pth file runs code at interpreter start (editable installs have only
+    setuptools' own ``__editable__`` path file), and no dead plugin entry point."""
+    import site
+
+    for folder in [*site.getsitepackages(), site.getusersitepackages()]:
+        assert not list(Path(folder).glob("evgrasp*.pth")), folder
+    dist = metadata.distribution("evgrasp")
+    assert not [ep for ep in dist.entry_points if ep.group == "gymnasium.envs"]
 
 
 @pytest.mark.parametrize("obs_mode", ["state", "events"])

@@ -1,8 +1,9 @@
 """Gymnasium registration of evgrasp's environments (imports nothing heavy).
 
-Called three ways: by Gymnasium's ``gymnasium.envs`` entry-point plugins (Gymnasium 0.26-0.29),
-by the start-up hook ``evgrasp_gym_plugin`` (Gymnasium >= 1.0 no longer loads plugins), and on
-``import evgrasp.envs``. Registering twice is a no-op.
+``import evgrasp`` calls :func:`register_envs`, as Gymnasium-Robotics and other environment
+packages do; ``gym.register_envs(evgrasp)`` and ``gym.make("evgrasp:evgrasp/...")`` (Gymnasium
+imports the module before the id) therefore work too. The entry point is a string, so MuJoCo is
+imported only when an environment is made. Registering twice is a no-op.
 """
 
 from __future__ import annotations
