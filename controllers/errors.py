@@ -1,7 +1,9 @@
 """Exception type of :mod:`evgrasp.controllers`."""
 
+from evgrasp.core.errors import EvgraspError
 
-class ControllerError(RuntimeError):
+
+class ControllerError(EvgraspError, RuntimeError):
     """A controller or robot backend cannot do what was asked (unreachable, fault, ...)."""
 
 

@@ -142,7 +142,7 @@ class UrRtdeRobot:
             self.close()
             raise
         if self._link.lock_problem is not None:
-            from evgrasp.io_utils import log
+            from evgrasp.core.files import log
 
             log(f"warning: {self._link.lock_problem}; ur_rtde may reconnect on a lost link")
 

@@ -1,7 +1,9 @@
 """Exception type of :mod:`evgrasp.envs`."""
 
+from evgrasp.core.errors import EvgraspError
 
-class SceneError(ValueError):
+
+class SceneError(EvgraspError, ValueError):
     """A scene, rendering or environment option is invalid. The message names the option."""
 
 

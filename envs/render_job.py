@@ -8,9 +8,9 @@ import cv2
 import mujoco
 import numpy as np
 
+from evgrasp.core.files import write_png
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import SceneOptions, build_scene, reset_home
-from evgrasp.io_utils import write_png
 
 
 def depth_to_color(depth: np.ndarray, z_max: float | None = None) -> np.ndarray:

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from evgrasp.io_utils import log
+from evgrasp.core.files import log
 
 
 def _scene_radiance() -> np.ndarray:

@@ -14,7 +14,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from evgrasp.io_utils import log
+from evgrasp.core.files import log
 
 ENV_ID = "evgrasp/TransparentCubeGrasp-v0"
 

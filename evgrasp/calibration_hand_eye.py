@@ -19,6 +19,8 @@ import numpy as np
 from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field, truth_intrinsics
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
+from evgrasp.core.errors import UsageError
+from evgrasp.core.progress import Progress
 from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom, board_radiance_levels
 from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
@@ -32,7 +34,6 @@ from evgrasp.perception.calibration import (
     pose_error,
 )
 from evgrasp.perception.events import EventEmulator
-from evgrasp.progress import Progress
 
 HAND_EYE_BOARD = Board(squares=(9, 7), square_size=0.02)
 BOARD_CENTRE = np.array([0.0, 0.5, 0.0005])
@@ -71,7 +72,7 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
                      intrinsics: Intrinsics | None = None) -> dict:  # fmt: skip
     """Simulate ``n`` static views and calibrate camera-to-flange; errors against the model."""
     if n < 3:
-        raise ValueError(f"--poses must be >= 3 for hand-eye, got {n}")
+        raise UsageError(f"--poses must be >= 3 for hand-eye, got {n}")
     model = hand_eye_scene()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)

@@ -14,6 +14,8 @@ import cv2
 import mujoco
 import numpy as np
 
+from evgrasp.core.files import log, write_png
+from evgrasp.core.progress import Progress
 from evgrasp.envs.calibration_scenes import (
     Board,
     board_radiance_levels,
@@ -22,7 +24,6 @@ from evgrasp.envs.calibration_scenes import (
     sample_board_pose,
 )
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.io_utils import log, write_png
 from evgrasp.perception.board_detection import MODES, BoardSpec
 from evgrasp.perception.calibration import (
     CalibrationResult,
@@ -42,7 +43,6 @@ from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events import EventEmulator, get_preset
 from evgrasp.perception.events.accumulate import count_image
 from evgrasp.perception.events.presets import SensorPreset
-from evgrasp.progress import Progress
 
 EVENT_SUFFIXES = (".raw", ".dat", ".h5", ".hdf5", ".npz")
 SUPERSAMPLE = 2

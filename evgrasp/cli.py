@@ -11,12 +11,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import evgrasp
-from evgrasp.controllers.errors import ControllerError
-from evgrasp.io_utils import log, print_json
-
-
-class CliError(Exception):
-    """A user error the CLI reports in one line."""
+from evgrasp.core.errors import EvgraspError
+from evgrasp.core.files import log, print_json
 
 
 def _cmd_render(args: argparse.Namespace) -> dict:
@@ -128,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         log("evgrasp: interrupted")
         return 130
-    except (CliError, ValueError, OSError, ControllerError) as exc:
+    except (EvgraspError, OSError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"evgrasp: error: {message}\n")
         return 2

@@ -53,9 +53,10 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from evgrasp.controllers.ur_rtde_robot import UrRtdeConfig
+from evgrasp.core.errors import EvgraspError
 
 
-class ConfigError(ValueError):
+class ConfigError(EvgraspError, ValueError):
     """A configuration file is missing, unreadable or invalid; the message names the key."""
 
 

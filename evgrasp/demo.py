@@ -18,6 +18,9 @@ import numpy as np
 from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
 from evgrasp.controllers.ik_controller import IKController
 from evgrasp.controllers.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
+from evgrasp.core.errors import UsageError
+from evgrasp.core.files import log
+from evgrasp.core.progress import Progress
 from evgrasp.detect_job import annotate, observation_pose
 from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
 from evgrasp.envs.randomization import sample_scene
@@ -30,11 +33,9 @@ from evgrasp.envs.scene import (
     cube_lift,
     reset_home,
 )
-from evgrasp.io_utils import log
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
-from evgrasp.progress import Progress
 
 
 class OraclePerception:
@@ -181,7 +182,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
 
 
 def write_video(path: str, frames: list[np.ndarray], fps: int = 25) -> None:
-    from evgrasp.io_utils import atomic_path
+    from evgrasp.core.files import atomic_path
 
     if not frames:
         return
@@ -197,7 +198,7 @@ def write_video(path: str, frames: list[np.ndarray], fps: int = 25) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> dict:
     if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
     ik = IKController()
     world = World()
     results, frames = [], []

@@ -20,6 +20,9 @@ import mujoco
 import numpy as np
 
 from evgrasp.controllers.pose_ik import solve_pose
+from evgrasp.core.errors import UsageError
+from evgrasp.core.files import log, write_png
+from evgrasp.core.progress import Progress
 from evgrasp.envs.cameras import (
     camera_intrinsics,
     camera_pose_world,
@@ -35,12 +38,10 @@ from evgrasp.envs.scene import (
     build_scene,
     reset_home,
 )
-from evgrasp.io_utils import log, write_png
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
 from evgrasp.perception.events.accumulate import count_image
-from evgrasp.progress import Progress
 
 OBSERVATION_HEIGHT = 0.36
 """Event camera height above the sponge top at the observation pose, [m]."""
@@ -226,9 +227,9 @@ def run_recording(path: str, calib: str | None, out_png: str | None, window: flo
 
 def cmd_detect(args: argparse.Namespace) -> dict:
     if args.accumulate is not None and not args.accumulate > 0:
-        raise ValueError(f"--accumulate must be positive, got {args.accumulate}")
+        raise UsageError(f"--accumulate must be positive, got {args.accumulate}")
     if args.calib and not Path(args.calib).is_file():
-        raise ValueError(f"calibration file {args.calib!r} does not exist")
+        raise UsageError(f"calibration file {args.calib!r} does not exist")
     if args.recording:
         result = run_recording(args.recording, args.calib, args.out or "detection.png",
                                args.accumulate)  # fmt: skip
@@ -236,7 +237,7 @@ def cmd_detect(args: argparse.Namespace) -> dict:
             print("found" if result["found"] else f"not found: {result['reason']}")
         return result
     if not args.sim:
-        raise ValueError("give --sim or --recording FILE")
+        raise UsageError("give --sim or --recording FILE")
     save = Path(args.save_images) if args.save_images else None
     if save is not None:
         save.mkdir(parents=True, exist_ok=True)

@@ -25,10 +25,11 @@ import cv2
 import mujoco
 import numpy as np
 
+from evgrasp.core.errors import UsageError
+from evgrasp.core.files import atomic_path, log, to_json, write_png
 from evgrasp.envs import experiment_scenes as xs
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import PARK_Q, arm_qpos_indices
-from evgrasp.io_utils import atomic_path, log, to_json, write_png
 from evgrasp.perception.events import EventEmulator, static_sensitivity
 from evgrasp.perception.events.accumulate import binary_frame
 
@@ -309,10 +310,10 @@ THESIS_CLAIMS = {
 def run(names: list[str], out: Path, seed: int = 0, trials: int = 4) -> dict:
     """Run experiments, write figures, ``results.json``/``results.csv`` and (for several) a
     Markdown report. Returns the JSON table."""
-    from evgrasp.progress import Progress
+    from evgrasp.core.progress import Progress
 
     if trials < 2:
-        raise ValueError(f"--trials must be >= 2 (95 % intervals need two), got {trials}")
+        raise UsageError(f"--trials must be >= 2 (95 % intervals need two), got {trials}")
     out.mkdir(parents=True, exist_ok=True)
     results = []
     with Progress(len(names), "experiment") as bar:
@@ -395,7 +396,7 @@ def _plt():
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ValueError("plots need matplotlib: pip install 'evgrasp[plots]'") from None
+        raise UsageError("plots need matplotlib: pip install 'evgrasp[plots]'") from None
     return plt
 
 

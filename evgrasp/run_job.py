@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from evgrasp.config import ConfigError, RunConfig, load_config
-from evgrasp.io_utils import log
+from evgrasp.core.files import log
 
 
 class RunExit(enum.IntEnum):

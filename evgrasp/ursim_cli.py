@@ -6,7 +6,7 @@ import argparse
 import signal
 import threading
 
-from evgrasp.io_utils import log
+from evgrasp.core.files import log
 
 
 def send_dashboard_line(host: str, line: str, timeout_s: float = 5.0) -> str:

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from evgrasp.io_utils import atomic_path
+from evgrasp.core.files import atomic_path
 from evgrasp.perception.calibration import Intrinsics
 from evgrasp.perception.errors import PerceptionError
 

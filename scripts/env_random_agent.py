@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 import evgrasp
-from evgrasp.io_utils import write_png
+from evgrasp.core.files import write_png
 from evgrasp.perception.events.accumulate import binary_frame
 
 gym.register_envs(evgrasp)  # registered by the import; this marks it used

@@ -16,8 +16,8 @@ import gymnasium as gym
 
 import evgrasp
 from evgrasp.controllers.env_policy import ScriptedEnvPolicy, run_env_episode
-from evgrasp.io_utils import print_json
-from evgrasp.progress import Progress
+from evgrasp.core.files import print_json
+from evgrasp.core.progress import Progress
 
 gym.register_envs(evgrasp)  # registered by the import; this marks it used
 

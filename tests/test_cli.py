@@ -153,7 +153,7 @@ def test_events_info_on_the_real_sample() -> None:
 def test_written_files_have_normal_permissions(tmp_path) -> None:
     import os
 
-    from evgrasp.io_utils import atomic_path
+    from evgrasp.core.files import atomic_path
 
     umask = os.umask(0o022)
     try:

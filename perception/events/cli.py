@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evgrasp.io_utils import log
+from evgrasp.core.files import log
 from evgrasp.perception.events.errors import EventError
 
 
@@ -44,10 +44,10 @@ def load_surface_png(path: str, width: int, height: int) -> np.ndarray:
 
 
 def cmd_emulate(args: argparse.Namespace) -> dict:
+    from evgrasp.core.progress import Progress
     from evgrasp.perception.events.emulator import EventEmulator
     from evgrasp.perception.events.npz import write_npz_stream
     from evgrasp.perception.events.presets import get_preset
-    from evgrasp.progress import Progress
 
     if not np.isfinite(args.duration) or args.duration <= 0:
         raise EventError(f"--duration must be positive, got {args.duration}")
@@ -186,7 +186,7 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
 def cmd_events_accumulate(args: argparse.Namespace) -> dict:
     import cv2
 
-    from evgrasp.io_utils import write_png
+    from evgrasp.core.files import write_png
     from evgrasp.perception.events.accumulate import binary_frame
     from evgrasp.perception.events.io import iter_events
 

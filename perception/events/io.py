@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evgrasp.io_utils import atomic_path
+from evgrasp.core.files import atomic_path
 from evgrasp.perception.events import dat, evt2, evt3
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.npz import read_npz, write_npz_stream

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evgrasp.io_utils import atomic_path
+from evgrasp.core.files import atomic_path
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.types import EVENT_DTYPE, events_from_columns
 
