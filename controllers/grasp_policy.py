@@ -20,12 +20,12 @@ from evgrasp.controllers.ik_controller import IKController, cartesian_path
 from evgrasp.controllers.interfaces import (
     WORKSPACE_MAX,
     WORKSPACE_MIN,
+    CubeEstimate,
+    CubeLocator,
     DepthSource,
     EventSource,
     Robot,
 )
-from evgrasp.perception.cube_detection import CubePose
-from evgrasp.perception.cube_perception import CubePerception
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class PolicyResult:
     success: bool
     phase: str
     reason: str = ""
-    cube: CubePose | None = None
+    cube: CubeEstimate | None = None
     attempts: int = 0
     tracking_rms_mm: float = 0.0
     max_joint_step_rad: float = 0.0
@@ -101,7 +101,7 @@ class GraspPolicy:
     poses (first and fallback), safe joint pose, configuration."""
 
     def __init__(self, robot: Robot, events: EventSource, depth: DepthSource | None,
-                 perception: CubePerception, ik: IKController, observe_q: list[np.ndarray],
+                 perception: CubeLocator, ik: IKController, observe_q: list[np.ndarray],
                  safe_q: np.ndarray, config: PolicyConfig | None = None) -> None:  # fmt: skip
         self.robot = _MotionTracker(robot)
         self.events, self.depth, self.perception = events, depth, perception
@@ -141,7 +141,7 @@ class GraspPolicy:
         if not hasattr(self, "_T_ft"):
             import mujoco
 
-            from evgrasp.envs.cameras import site_pose_world
+            from evgrasp.core.transforms import site_pose_world
 
             m = self.ik.model
             d = mujoco.MjData(m)
@@ -182,7 +182,7 @@ class GraspPolicy:
         self._move_tcp(T, self.c.speed)
 
     # -- phases -----------------------------------------------------------------------
-    def _observe(self) -> CubePose | None:
+    def _observe(self) -> CubeEstimate | None:
         for k, q in enumerate(self.observe_q):
             self.robot.move_joints(q)
             counts = self.events.accumulate(self.c.window_s)
@@ -196,7 +196,7 @@ class GraspPolicy:
             self._log.append(f"observation {k + 1}: {det.reason}")
         return None
 
-    def _grasp(self, cube: CubePose) -> None:
+    def _grasp(self, cube: CubeEstimate) -> None:
         R = top_down(cube.yaw)
         T = np.eye(4)
         T[:3, :3] = R

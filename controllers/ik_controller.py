@@ -21,8 +21,9 @@ import mink
 import mujoco
 import numpy as np
 
+from evgrasp.assets.arm import ARM_JOINTS, arm_qpos_indices
+from evgrasp.assets.models import world_model
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.envs.scene import ARM_JOINTS, SceneOptions, arm_qpos_indices, build_scene
 
 COLLISION_GEOMS = ("wrist_3_collision", "coupling", "housing", "palm", "bracket_plate",
                    "event_camera_housing", "depth_camera_housing", "wrist_2_collision")  # fmt: skip
@@ -47,7 +48,7 @@ class IKConfig:
 
 def ik_model() -> mujoco.MjModel:
     """The arm + gripper + world without the cube (no free joint in the IK problem)."""
-    return build_scene(SceneOptions(include_cube=False))
+    return world_model(include_cube=False)
 
 
 def wrap_to_pi(q: np.ndarray, reference: np.ndarray) -> np.ndarray:

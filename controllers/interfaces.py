@@ -73,3 +73,28 @@ class DepthSource(Protocol):
     def depth(self) -> np.ndarray:
         """Depth along the optical axis in [m], 0 = invalid, shape (H, W)."""
         ...
+
+
+@runtime_checkable
+class CubeEstimate(Protocol):
+    """Where the cube is: centre ``position`` (3,) in [m] in the base frame, ``yaw`` in [rad]
+    about base z (e.g. :class:`evgrasp.perception.cube_detection.CubePose`)."""
+
+    position: np.ndarray
+    yaw: float
+
+
+@runtime_checkable
+class CubeLocator(Protocol):
+    """Perception as the policy sees it (e.g. :class:`evgrasp.perception.CubePerception`)."""
+
+    def locate(
+        self,
+        counts: np.ndarray,
+        window_s: float,
+        depth: np.ndarray | None,
+        T_base_flange: np.ndarray,
+    ) -> tuple[object, CubeEstimate | None]:
+        """(detection report with a ``reason``, the cube or None) from ON/OFF ``counts``
+        (2, H, W) accumulated over ``window_s`` [s], optional depth [m] and the flange pose."""
+        ...

@@ -10,8 +10,8 @@ import mink
 import mujoco
 import numpy as np
 
+from evgrasp.assets.arm import arm_qpos_indices
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.envs.scene import arm_qpos_indices
 
 
 def solve_pose(

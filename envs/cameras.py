@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from evgrasp.core.transforms import site_pose_world
 from evgrasp.envs.errors import SceneError
 
 MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -91,17 +92,6 @@ def camera_pose_world(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -
     T = np.eye(4)
     T[:3, :3] = data.cam_xmat[cid].reshape(3, 3) @ MJ_TO_CV
     T[:3, 3] = data.cam_xpos[cid]
-    return T
-
-
-def site_pose_world(model: mujoco.MjModel, data: mujoco.MjData, site: str) -> np.ndarray:
-    """Pose of a site in the world frame. Shape (4, 4)."""
-    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-    if sid < 0:
-        raise SceneError(f"site {site!r} is not in the model")
-    T = np.eye(4)
-    T[:3, :3] = data.site_xmat[sid].reshape(3, 3)
-    T[:3, 3] = data.site_xpos[sid]
     return T
 
 

@@ -40,7 +40,6 @@ from gymnasium import spaces
 
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.ik_controller import IKConfig, IKController
-from evgrasp.controllers.sim_robot import FINGER_CLOSED, MujocoRobot
 from evgrasp.envs.cameras import camera_intrinsics, site_pose_world
 from evgrasp.envs.errors import EnvError, SceneError
 from evgrasp.envs.event_window import EventWindow, pool_factor
@@ -58,6 +57,7 @@ from evgrasp.envs.scene import (
     cube_lift,
     sponge_top_world,
 )
+from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
 from evgrasp.perception.events.types import empty_events
 
 MAX_JOINT_VEL = 10.0
@@ -223,7 +223,7 @@ class TransparentCubeGraspEnv(gym.Env):
     def _initial_q(self) -> np.ndarray:
         if self.config.initial_pose == "home":
             return HOME_Q.copy()
-        from evgrasp.detect_job import observation_pose
+        from evgrasp.envs.observation import observation_pose
 
         return observation_pose(self.model)
 

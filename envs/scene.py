@@ -8,34 +8,26 @@ and applies :class:`SceneOptions`. The world frame is the UR5e controller base f
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from typing import Literal
 
 import mujoco
 import numpy as np
 
-from evgrasp.assets import asset_path
+from evgrasp.assets.arm import (  # noqa: F401  (re-exported: the scene's arm names)
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    CAMERAS,
+    GRIPPER_ACTUATOR,
+    HOME_Q,
+    PARK_Q,
+    arm_actuator_indices,
+    arm_dof_indices,
+    arm_qpos_indices,
+)
+from evgrasp.assets.models import set_home_key, world_spec
 from evgrasp.envs.errors import SceneError
 
-ARM_JOINTS: tuple[str, ...] = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
-ARM_ACTUATORS: tuple[str, ...] = (
-    "shoulder_pan",
-    "shoulder_lift",
-    "elbow",
-    "wrist_1",
-    "wrist_2",
-    "wrist_3",
-)
-GRIPPER_ACTUATOR = "gripper"
-CAMERAS: tuple[str, ...] = ("event_camera", "depth_camera")
 TRANSPARENT_GROUP = 1
 """Geom group of transparent objects; hidden from the depth render."""
 
@@ -121,40 +113,11 @@ def sponge_top_z() -> float:
     return SPONGE_SIZE[2]
 
 
-def _merged_xml() -> str:
-    """One MJCF document: scene.xml with ur5e.xml at ``robot_mount`` and gripper.xml at ``flange``.
-
-    Merged as XML (not MjSpec.attach) so that UR's element names stay unprefixed.
-    """
-    scene = ET.parse(asset_path("ur5e", "scene.xml")).getroot()
-    arm = ET.parse(asset_path("ur5e", "ur5e.xml")).getroot()
-    gripper = ET.parse(asset_path("ur5e", "gripper.xml")).getroot()
-    for part in (arm, gripper):
-        for section in ("default", "asset", "actuator", "equality", "contact"):
-            src = part.find(section)
-            if src is None:
-                continue
-            dst = scene.find(section)
-            if dst is None:
-                dst = ET.SubElement(scene, section)
-            dst.extend(list(src))
-    mount = scene.find("./worldbody/site[@name='robot_mount']")
-    base = arm.find("./worldbody/body[@name='base']")
-    base.set("pos", mount.get("pos", "0 0 0"))
-    scene.find("worldbody").append(base)
-    flange = base.find(".//site[@name='flange']")
-    wrist3 = base.find(".//body[@name='wrist_3_link']")
-    tool = gripper.find("./worldbody/body[@name='gripper_base']")
-    tool.set("pos", flange.get("pos"))
-    wrist3.append(tool)
-    return ET.tostring(scene, encoding="unicode")
-
-
 def build_spec(options: SceneOptions | None = None) -> mujoco.MjSpec:
     """The scene as an editable :class:`mujoco.MjSpec` (not compiled)."""
     options = options or SceneOptions()
     options.validate()
-    spec = mujoco.MjSpec.from_string(_merged_xml())
+    spec = world_spec()
     _apply_options(spec, options)
     return spec
 
@@ -203,39 +166,7 @@ def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
             )
             spec.delete(cam)
             copy.name = name
-    # Rebuild the home keyframe for the current set of joints (cube removed or moved).
-    for key in list(spec.keys):
-        spec.delete(key)
-    model = spec.compile()
-    qpos = model.qpos0.copy()
-    ctrl = np.zeros(model.nu)
-    for name, q in zip(ARM_JOINTS, HOME_Q, strict=True):
-        qpos[model.joint(name).qposadr[0]] = q
-    for i, name in enumerate(ARM_ACTUATORS):
-        ctrl[model.actuator(name).id] = HOME_Q[i]
-    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist())
-
-
-HOME_Q = np.array([-math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
-"""The ``home`` joint configuration in [rad] (same as ur5e.xml's keyframe)."""
-
-PARK_Q = np.array([math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
-"""A configuration that keeps the arm out of the overhead cameras' view, in [rad]."""
-
-
-def arm_qpos_indices(model: mujoco.MjModel) -> np.ndarray:
-    """qpos addresses of the six arm joints, in UR order. Shape (6,)."""
-    return np.array([model.joint(n).qposadr[0] for n in ARM_JOINTS])
-
-
-def arm_dof_indices(model: mujoco.MjModel) -> np.ndarray:
-    """qvel addresses of the six arm joints, in UR order. Shape (6,)."""
-    return np.array([model.joint(n).dofadr[0] for n in ARM_JOINTS])
-
-
-def arm_actuator_indices(model: mujoco.MjModel) -> np.ndarray:
-    """Actuator ids of the six arm servos, in UR order. Shape (6,)."""
-    return np.array([model.actuator(n).id for n in ARM_ACTUATORS])
+    set_home_key(spec)  # for the current set of joints (cube removed or moved)
 
 
 def reset_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -37,4 +37,4 @@ def register(sub) -> None:
     p.add_argument("--images", help="write each view's event frame with its corners as PNG here")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cli._lazy("evgrasp.calibration_job", "cmd_calibrate"))
+    p.set_defaults(func=cli._lazy("evgrasp.calibrate_command", "cmd_calibrate"))

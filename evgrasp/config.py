@@ -52,7 +52,7 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from evgrasp.controllers.ur_rtde_robot import UrRtdeConfig
+from evgrasp.controllers.ur_rtde_config import UrRtdeConfig
 from evgrasp.core.errors import EvgraspError
 
 

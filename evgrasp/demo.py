@@ -17,12 +17,12 @@ import numpy as np
 
 from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
 from evgrasp.controllers.ik_controller import IKController
-from evgrasp.controllers.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
 from evgrasp.core.errors import UsageError
 from evgrasp.core.files import log
 from evgrasp.core.progress import Progress
-from evgrasp.detect_job import annotate, observation_pose
+from evgrasp.detect_job import annotate
 from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
+from evgrasp.envs.observation import observation_poses
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
@@ -33,6 +33,7 @@ from evgrasp.envs.scene import (
     cube_lift,
     reset_home,
 )
+from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
@@ -156,7 +157,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     else:
         perception = CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
     if world.observe is None:
-        world.observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+        world.observe = observation_poses(model)
     observe = world.observe
     policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
                          PolicyConfig(window_s=window))  # fmt: skip

@@ -19,22 +19,19 @@ import cv2
 import mujoco
 import numpy as np
 
-from evgrasp.controllers.pose_ik import solve_pose
 from evgrasp.core.errors import UsageError
 from evgrasp.core.files import log, write_png
 from evgrasp.core.progress import Progress
 from evgrasp.envs.cameras import (
     camera_intrinsics,
     camera_pose_world,
-    camera_to_flange,
 )
+from evgrasp.envs.observation import observation_pose, servo_to
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
-    HOME_Q,
     SPONGE_SIZE,
     SceneOptions,
-    arm_actuator_indices,
     build_scene,
     reset_home,
 )
@@ -43,8 +40,6 @@ from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
 from evgrasp.perception.events.accumulate import count_image
 
-OBSERVATION_HEIGHT = 0.36
-"""Event camera height above the sponge top at the observation pose, [m]."""
 DEFAULT_WINDOW_S = 2.0
 """Default accumulation window [s]: the accumulation experiment's contrast peaks at 1-2 s; 2 s
 is the shortest window the detection issue asks to be robust for."""
@@ -57,30 +52,6 @@ class Observation:
     T_world_cam: np.ndarray
     T_world_depth: np.ndarray
     window_s: float
-
-
-def observation_pose(model: mujoco.MjModel, offset_xy=(0.0, 0.0)) -> np.ndarray:
-    """Joint targets putting the event camera straight down above the sponge. (6,) [rad]."""
-    sponge = model.body("sponge").pos
-    T_cam = np.eye(4)
-    T_cam[:3, :3] = np.diag([1.0, -1.0, -1.0])  # OpenCV: z down, image x = world x
-    T_cam[:3, 3] = [sponge[0] + offset_xy[0], sponge[1] + offset_xy[1],
-                    SPONGE_SIZE[2] + OBSERVATION_HEIGHT]  # fmt: skip
-    T_fc = camera_to_flange(model, "event_camera")
-    return solve_pose(model, T_cam @ np.linalg.inv(T_fc), HOME_Q)
-
-
-def servo_to(
-    model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray, duration: float = 2.0
-) -> None:
-    """Stream a smooth joint trajectory to the position servos, then hold still."""
-    act = arm_actuator_indices(model)
-    q0 = data.ctrl[act].copy()
-    n = int(duration / model.opt.timestep)
-    for i in range(n):
-        s = min(1.0, (i + 1) / (0.75 * n))
-        data.ctrl[act] = q0 + (q - q0) * s * s * (3 - 2 * s)
-        mujoco.mj_step(model, data)
 
 
 def detect_and_localise(obs: Observation, model, cube_size: float, K, dist):

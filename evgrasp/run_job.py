@@ -162,11 +162,11 @@ def _confirm(cfg: RunConfig, assume_yes: bool) -> None:
 
 def _sources(cfg: RunConfig, robot, twin, in_twin: bool):
     """Event and depth sources; ``in_twin``: the robot IS the twin's arm (sim backend)."""
-    from evgrasp.controllers import sensors
+    from evgrasp.envs import sensors
 
     ev = cfg.event
     if in_twin and ev.source == "emulated" and cfg.depth.source == "emulated":
-        from evgrasp.controllers.sim_robot import MujocoDepthSource, MujocoEventSource
+        from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource
         from evgrasp.perception.events import EventEmulator
 
         return (
@@ -192,15 +192,15 @@ def run_configured(cfg: RunConfig, execute: bool) -> dict:
     """Run the scripted grasp on the configured backends. Returns the outcome."""
     from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
     from evgrasp.controllers.ik_controller import IKController
-    from evgrasp.controllers.sensors import SceneTwin
-    from evgrasp.detect_job import observation_pose
+    from evgrasp.envs.observation import observation_poses
     from evgrasp.envs.scene import HOME_Q
+    from evgrasp.envs.sensors import SceneTwin
 
     if execute and not cfg.robot.armed:
         raise ConfigError(f"{cfg.path}: [robot] armed = false; set it to true to move the arm")
     twin = SceneTwin(cfg.seed)
     model = twin.model
-    observe = [observation_pose(model), observation_pose(model, (0.04, -0.03))]
+    observe = observation_poses(model)
     ik = IKController()
     perception = _perception(cfg, model, twin.options.cube_size)
     policy_cfg = PolicyConfig(
@@ -213,7 +213,7 @@ def run_configured(cfg: RunConfig, execute: bool) -> dict:
     t0 = time.perf_counter()
     try:
         if cfg.backend == "sim" and execute:
-            from evgrasp.controllers.sim_robot import MujocoRobot
+            from evgrasp.envs.sim_robot import MujocoRobot
 
             robot = MujocoRobot(twin.model, twin.data)
         elif cfg.backend == "sim":

@@ -21,7 +21,7 @@ def send_dashboard_line(host: str, line: str, timeout_s: float = 5.0) -> str:
 
 
 def cmd_ursim(args: argparse.Namespace) -> int | None:
-    from evgrasp.controllers.ursim.server import UrSimServer, check_loopback
+    from evgrasp.envs.ursim.server import UrSimServer, check_loopback
 
     if args.send is not None:
         reply = send_dashboard_line(check_loopback(args.host), args.send)

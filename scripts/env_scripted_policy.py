@@ -15,9 +15,9 @@ import time
 import gymnasium as gym
 
 import evgrasp
-from evgrasp.controllers.env_policy import ScriptedEnvPolicy, run_env_episode
 from evgrasp.core.files import print_json
 from evgrasp.core.progress import Progress
+from evgrasp.envs.env_policy import ScriptedEnvPolicy, run_env_episode
 
 gym.register_envs(evgrasp)  # registered by the import; this marks it used
 

@@ -41,7 +41,7 @@ def test_bad_frames_are_not_found_never_raise() -> None:
 def test_detect_cli_on_a_recording_and_bad_calibration(tmp_path) -> None:
     import mujoco
 
-    from evgrasp.detect_job import observation_pose, servo_to
+    from evgrasp.envs.observation import observation_pose, servo_to
     from evgrasp.envs.rendering import SceneRenderer
     from evgrasp.envs.scene import SceneOptions, build_scene, reset_home
     from evgrasp.perception.events import EventEmulator

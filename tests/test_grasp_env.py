@@ -173,7 +173,7 @@ def test_ee_delta_moves_the_tcp_and_joint_delta_moves_joints():
 
 
 def test_scripted_policy_grasps_through_the_env_api():
-    from evgrasp.controllers.env_policy import ScriptedEnvPolicy, run_env_episode
+    from evgrasp.envs.env_policy import ScriptedEnvPolicy, run_env_episode
 
     env = gym.make(ENV_ID, obs_mode="events", event_size=(640, 480), depth_size=(424, 240))
     result = run_env_episode(env, ScriptedEnvPolicy(env), seed=1)

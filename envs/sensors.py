@@ -14,7 +14,6 @@ import mujoco
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.controllers.sim_robot import static_view
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
@@ -24,6 +23,7 @@ from evgrasp.envs.scene import (
     build_scene,
     cube_lift,
 )
+from evgrasp.envs.sim_robot import static_view
 
 
 class SceneTwin:

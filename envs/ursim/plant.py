@@ -18,8 +18,7 @@ import mujoco
 import numpy as np
 
 from evgrasp.controllers.ik_controller import IKController, cartesian_path
-from evgrasp.controllers.sim_robot import FINGER_CLOSED, MujocoRobot
-from evgrasp.envs.cameras import site_pose_world
+from evgrasp.core.transforms import pose_from_rotvec, site_pose_world
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.scene import (
     HOME_Q,
@@ -29,6 +28,7 @@ from evgrasp.envs.scene import (
     build_scene,
     cube_lift,
 )
+from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
 
 MAX_JOINT_SPEED = math.pi
 """UR5e joint speed limit in [rad/s]."""
@@ -40,16 +40,6 @@ def rotvec_pose(T: np.ndarray) -> list[float]:
 
     w = mink.SO3.from_matrix(T[:3, :3]).log()
     return [*T[:3, 3].tolist(), *w.tolist()]
-
-
-def pose_matrix(pose: list[float] | np.ndarray) -> np.ndarray:
-    """4x4 transform of an RTDE pose (x, y, z, rx, ry, rz)."""
-    import mink
-
-    T = np.eye(4)
-    T[:3, :3] = mink.SO3.exp(np.asarray(pose[3:], dtype=float)).as_matrix()
-    T[:3, 3] = pose[:3]
-    return T
 
 
 @dataclass
@@ -141,7 +131,7 @@ class UrPlant:
             ik.reset(self.q_target)
             T0 = site_pose_world(ik.model, _kin(ik), "flange")
             T_ft = np.linalg.inv(T0) @ ik.tcp_pose()
-            goal = pose_matrix(pose) @ T_ft
+            goal = pose_from_rotvec(pose) @ T_ft
             traj = [ik.step(T) for T in cartesian_path(ik.tcp_pose(), goal, speed, accel, self.dt)]
             if np.linalg.norm(ik.tcp_pose()[:3, 3] - goal[:3, 3]) > 0.002:
                 return False

@@ -18,21 +18,12 @@ import numpy as np
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.grasp_policy import PolicyConfig, top_down
 from evgrasp.controllers.ik_controller import cartesian_path
+from evgrasp.core.transforms import pose_from_quat
+from evgrasp.envs.observation import FALLBACK_OFFSET
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CubePerception
 
 OPEN, CLOSED = -1.0, 1.0
-FALLBACK_OFFSET = (0.04, -0.03)
-"""Second observation: the camera shifted by this (x, y) in [m] when the first one fails."""
-
-
-def pose_matrix(pose7: np.ndarray) -> np.ndarray:
-    """4x4 from (x, y, z, qw, qx, qy, qz)."""
-    q = np.asarray(pose7[3:], dtype=float)
-    T = np.eye(4)
-    T[:3, :3] = mink.SO3(q / np.linalg.norm(q)).as_matrix()
-    T[:3, 3] = pose7[:3]
-    return T
 
 
 class ScriptedEnvPolicy:
@@ -63,7 +54,7 @@ class ScriptedEnvPolicy:
 
     def reset(self, obs: dict) -> None:
         """Start an episode from its first observation."""
-        self.T_cmd = pose_matrix(obs["tcp_pose"])
+        self.T_cmd = pose_from_quat(obs["tcp_pose"])
         self.cube, self.reason, self.phase = None, "", "observe"
         self._plan = self._script(obs)
         self._obs = obs
@@ -82,7 +73,7 @@ class ScriptedEnvPolicy:
         for k in range(2):
             yield from self._hold(self.c.window_s)
             o = self._obs
-            T_flange = pose_matrix(o["tcp_pose"]) @ self.T_tcp_flange
+            T_flange = pose_from_quat(o["tcp_pose"]) @ self.T_tcp_flange
             det, pose = self.perception.locate(
                 o["events"].astype(np.int32), self.c.window_s, o["depth"], T_flange
             )

@@ -34,8 +34,8 @@ from collections import Counter
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.controllers.ursim import rtde_protocol as rp
-from evgrasp.controllers.ursim.plant import UrPlant
+from evgrasp.envs.ursim import rtde_protocol as rp
+from evgrasp.envs.ursim.plant import UrPlant
 
 PORTS = {
     "rtde": 30004,
