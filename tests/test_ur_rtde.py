@@ -266,7 +266,10 @@ def _assert_clean_fault(rc, res, err, before, after, fault: str) -> None:
         assert after["script_uploads"] == before["script_uploads"] == 1
         assert not after["program_running"]
     if fault == "drop":
-        assert "connection" in res["reason"], res["reason"]
+        # Lost link, or ur_rtde crashing on it inside the link process (SIGSEGV / SIGABRT,
+        # as it does now and then): both are contained and answered by a dashboard stop.
+        reason = res["reason"]
+        assert "connection" in reason or "link process died" in reason, reason
         assert res.get("dashboard_stop") == "Stopped"
     if fault == "protective_stop":
         assert "protective stop" in res["reason"]
