@@ -30,8 +30,19 @@ ARM_ACTUATORS: tuple[str, ...] = (
 GRIPPER_ACTUATOR = "gripper"
 CAMERAS: tuple[str, ...] = ("event_camera", "depth_camera")
 
-HOME_Q = np.array([-math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
-"""The ``home`` joint configuration in [rad] (ur5e.xml's keyframe)."""
+
+def _home_from_mjcf() -> np.ndarray:
+    """The arm's joints in ur5e.xml's ``home`` keyframe (the one place it is defined)."""
+    import xml.etree.ElementTree as ET
+
+    from evgrasp.assets import asset_path
+
+    key = ET.parse(asset_path("ur5e", "ur5e.xml")).getroot().find("./keyframe/key[@name='home']")
+    return np.array([float(v) for v in key.get("qpos").split()[: len(ARM_JOINTS)]])
+
+
+HOME_Q = _home_from_mjcf()
+"""The ``home`` joint configuration in [rad], read from ur5e.xml's keyframe."""
 
 PARK_Q = np.array([math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
 """A configuration that keeps the arm out of the overhead cameras' view, in [rad]."""

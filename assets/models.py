@@ -1,77 +1,76 @@
-"""Load the MJCF models: the world of ``scene.xml`` with the arm and gripper in it.
+"""Load the MJCF models. ``scene.xml`` is the complete world (it includes ``ur5e.xml``, which
+attaches ``gripper.xml`` at its flange), composed by MuJoCo itself (``<include>``,
+``<attach>``), so ``mujoco.MjModel.from_xml_path("assets/ur5e/scene.xml")`` and the viewer load
+the same world that evgrasp simulates, with UR's unprefixed names.
 
-The world frame is the UR5e controller base frame (the arm's ``base`` at the ``robot_mount``
-site); UR's element names stay unprefixed. :func:`world_model` is what the IK controller and the
-real-arm backend's kinematic checks use; the simulated world (:mod:`evgrasp.envs.scene`) edits
-:func:`world_spec` with its scene options.
+The world frame is the UR5e controller base frame (the arm's ``base`` at the world origin).
+:func:`arm_model` is the real-arm backend's kinematic model; :func:`world_model` (no cube) is
+the IK controller's (it avoids the table and sponge); the simulated world
+(:mod:`evgrasp.envs.scene`) edits :func:`world_spec` with its scene options.
 """
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
+import contextlib
+import warnings
+from collections.abc import Iterator
 
 import mujoco
-import numpy as np
 
 from evgrasp.assets import asset_path
-from evgrasp.assets.arm import ARM_ACTUATORS, ARM_JOINTS, HOME_Q
+
+_EMPTY_PREFIX = "Attaching a spec with an empty prefix"
 
 
-def _merged_xml() -> str:
-    """One MJCF document: scene.xml with ur5e.xml at ``robot_mount`` and gripper.xml at ``flange``.
+@contextlib.contextmanager
+def _expected_warnings() -> Iterator[None]:
+    """Silence MuJoCo's notice about the empty attach prefix (it only concerns saving the
+    composed model back to XML, which evgrasp never does); pass any other warning on, and keep
+    MuJoCo from writing MUJOCO_LOG.TXT into the working directory."""
+    previous = mujoco.get_mju_user_warning()
 
-    Merged as XML (not MjSpec.attach) so that UR's element names stay unprefixed.
-    """
-    scene = ET.parse(asset_path("ur5e", "scene.xml")).getroot()
-    arm = ET.parse(asset_path("ur5e", "ur5e.xml")).getroot()
-    gripper = ET.parse(asset_path("ur5e", "gripper.xml")).getroot()
-    for part in (arm, gripper):
-        for section in ("default", "asset", "actuator", "equality", "contact"):
-            src = part.find(section)
-            if src is None:
-                continue
-            dst = scene.find(section)
-            if dst is None:
-                dst = ET.SubElement(scene, section)
-            dst.extend(list(src))
-    mount = scene.find("./worldbody/site[@name='robot_mount']")
-    base = arm.find("./worldbody/body[@name='base']")
-    base.set("pos", mount.get("pos", "0 0 0"))
-    scene.find("worldbody").append(base)
-    flange = base.find(".//site[@name='flange']")
-    wrist3 = base.find(".//body[@name='wrist_3_link']")
-    tool = gripper.find("./worldbody/body[@name='gripper_base']")
-    tool.set("pos", flange.get("pos"))
-    wrist3.append(tool)
-    return ET.tostring(scene, encoding="unicode")
+    def handler(message: str) -> None:
+        if not message.startswith(_EMPTY_PREFIX):
+            warnings.warn(f"MuJoCo: {message}", stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=_EMPTY_PREFIX)
+            yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
-def world_spec() -> mujoco.MjSpec:
-    """The complete world (arm, gripper, cameras, sponge, cube) as an editable spec."""
-    spec = mujoco.MjSpec.from_string(_merged_xml())
-    set_home_key(spec)
+def world_spec(robot: bool = True) -> mujoco.MjSpec:
+    """The complete world of ``scene.xml`` (arm, gripper, cameras, sponge, cube), editable;
+    with ``robot=False`` the arm's subtree (and its actuators and home keyframe) removed."""
+    with _expected_warnings():
+        spec = mujoco.MjSpec.from_file(str(asset_path("ur5e", "scene.xml")))
+    if not robot:
+        spec.delete(spec.body("base"))
+        for key in list(spec.keys):
+            spec.delete(key)
     return spec
 
 
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """``spec.compile()`` without the expected attach notice."""
+    with _expected_warnings():
+        return spec.compile()
+
+
 def world_model(include_cube: bool = True) -> mujoco.MjModel:
-    """The compiled world; without the cube (and its free joint) for kinematics and IK."""
+    """The compiled world; without the cube (and its free joint) for kinematics and IK. The
+    ``home`` keyframe (ur5e.xml's, the arm's joints) holds in either."""
     spec = world_spec()
     if not include_cube:
         spec.delete(spec.body("cube"))
-        set_home_key(spec)
-    return spec.compile()
+    return compile_spec(spec)
 
 
-def set_home_key(spec: mujoco.MjSpec) -> None:
-    """(Re)define the one ``home`` keyframe for the spec's current joints: the arm at
-    :data:`~evgrasp.assets.arm.HOME_Q`, everything else at its default."""
-    for key in list(spec.keys):
-        spec.delete(key)
-    model = spec.compile()
-    qpos = model.qpos0.copy()
-    ctrl = np.zeros(model.nu)
-    for name, q in zip(ARM_JOINTS, HOME_Q, strict=True):
-        qpos[model.joint(name).qposadr[0]] = q
-    for i, name in enumerate(ARM_ACTUATORS):
-        ctrl[model.actuator(name).id] = HOME_Q[i]
-    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist())
+def arm_model() -> mujoco.MjModel:
+    """The UR5e with its gripper and cameras alone (``ur5e.xml``): sites ``flange`` and
+    ``tcp`` for forward kinematics."""
+    with _expected_warnings():
+        return mujoco.MjModel.from_xml_path(str(asset_path("ur5e", "ur5e.xml")))

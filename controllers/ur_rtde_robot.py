@@ -25,8 +25,9 @@ import mujoco
 import numpy as np
 
 from evgrasp.assets.arm import ARM_JOINTS, arm_qpos_indices
+from evgrasp.assets.models import arm_model
 from evgrasp.controllers.errors import ControllerError, RobotFault
-from evgrasp.controllers.ik_controller import ik_model, wrap_to_pi
+from evgrasp.controllers.ik_controller import wrap_to_pi
 from evgrasp.controllers.ur_link import LinkSettings, UrLink
 from evgrasp.controllers.ur_rtde_config import UrRtdeConfig
 from evgrasp.core.transforms import site_pose_world
@@ -36,7 +37,7 @@ class ArmKinematics:
     """Forward kinematics of the UR5e + gripper model (flange and TCP) for target checks."""
 
     def __init__(self) -> None:
-        self.model = ik_model()
+        self.model = arm_model()  # ur5e.xml alone: the arm, the gripper's tcp, no world
         self.data = mujoco.MjData(self.model)
         self._qa = arm_qpos_indices(self.model)
         jr = self.model.jnt_range[[self.model.joint(j).id for j in ARM_JOINTS]]

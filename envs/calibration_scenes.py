@@ -21,6 +21,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from evgrasp.assets.models import compile_spec
 from evgrasp.envs.cameras import MJ_TO_CV, camera_intrinsics
 from evgrasp.envs.errors import SceneError
 from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE, add_event_camera
@@ -84,7 +85,7 @@ def intrinsic_scene(board: Board) -> mujoco.MjModel:
     add_event_camera(spec, spec.body("camera_mount"))
     body = spec.worldbody.add_body(name="board_body", mocap=True, pos=[0, 0, -1.2])
     add_board_geom(spec, body, board)
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from evgrasp.assets import asset_path
+from evgrasp.assets.models import compile_spec, world_spec
 from evgrasp.envs.errors import SceneError
 from evgrasp.envs.scene import TRANSPARENT_GROUP, SceneOptions, build_spec
 
@@ -37,7 +38,7 @@ class Region:
 
 
 def _world_spec() -> mujoco.MjSpec:
-    spec = mujoco.MjSpec.from_file(str(asset_path("ur5e", "scene.xml")))
+    spec = world_spec(robot=False)
     for name in ("cube", "sponge"):
         spec.delete(spec.body(name))
     mount = spec.body("overhead_mount")
@@ -134,7 +135,7 @@ def gray_patch_scene(grays: list[int]) -> mujoco.MjModel:
     refl = gray_reflectance(np.array(grays))
     img = _raster([(r, (v, v, v)) for r, v in zip(rects, refl, strict=True)], (PAPER_WHITE,) * 3)
     _add_sheet(spec, "sheet", img, _sheet_center(spec), SHEET_SIZE, 0.0)
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def colour_paper_scene(channel: int) -> mujoco.MjModel:
@@ -146,7 +147,7 @@ def colour_paper_scene(channel: int) -> mujoco.MjModel:
     rgb[channel] = PAPER_WHITE
     img = _raster([], tuple(rgb))
     _add_sheet(spec, "sheet", img, _sheet_center(spec), SHEET_SIZE, 0.0)
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def reflectance_scene() -> mujoco.MjModel:
@@ -165,13 +166,13 @@ def reflectance_scene() -> mujoco.MjModel:
     # Bag: a transparent film over the right part of the plate.
     spec.worldbody.add_geom(name="bag", size=[0.08, SHEET_SIZE[1] / 2, 0.0003],
                             pos=[cx + 0.17, cy, 0.0016], material="film", **layer)  # fmt: skip
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def cube_scene(options: SceneOptions | None = None) -> mujoco.MjModel:
     """The grasp scene (transparent cube on the black sponge), event camera overhead."""
     opts = (options or SceneOptions()).with_(camera_mount="overhead")
-    return build_spec(opts).compile()
+    return compile_spec(build_spec(opts))
 
 
 def geom_mask(model: mujoco.MjModel, data: mujoco.MjData, geom: str, camera: str = "event_camera",

@@ -1,8 +1,8 @@
 """Build the evgrasp MuJoCo scene: UR5e + gripper + wrist cameras + table, sponge and cube.
 
-The three MJCF files under ``assets/ur5e`` compile standalone; :func:`build_scene` joins them with
-:class:`mujoco.MjSpec` (arm at the world's ``robot_mount`` site, gripper at the arm's ``flange``)
-and applies :class:`SceneOptions`. The world frame is the UR5e controller base frame.
+``assets/ur5e/scene.xml`` is the complete world (:mod:`evgrasp.assets.models`);
+:func:`build_scene` applies :class:`SceneOptions` to it (cube size and pose, lights, camera
+mount). The world frame is the UR5e controller base frame.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from evgrasp.assets.arm import (  # noqa: F401  (re-exported: the scene's arm na
     arm_dof_indices,
     arm_qpos_indices,
 )
-from evgrasp.assets.models import set_home_key, world_spec
+from evgrasp.assets.models import compile_spec, world_spec
 from evgrasp.envs.errors import SceneError
 
 TRANSPARENT_GROUP = 1
@@ -124,7 +124,7 @@ def build_spec(options: SceneOptions | None = None) -> mujoco.MjSpec:
 
 def build_scene(options: SceneOptions | None = None) -> mujoco.MjModel:
     """Compile the full scene. Raises :class:`SceneError` on invalid options."""
-    return build_spec(options).compile()
+    return compile_spec(build_spec(options))
 
 
 def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
@@ -166,7 +166,6 @@ def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
             )
             spec.delete(cam)
             copy.name = name
-    set_home_key(spec)  # for the current set of joints (cube removed or moved)
 
 
 def reset_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:

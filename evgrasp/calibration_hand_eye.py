@@ -16,6 +16,7 @@ import math
 import mujoco
 import numpy as np
 
+from evgrasp.assets.models import compile_spec
 from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field, truth_intrinsics
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
@@ -45,7 +46,7 @@ def hand_eye_scene() -> mujoco.MjModel:
     spec.delete(spec.body("sponge"))
     body = spec.worldbody.add_body(name="board_body", pos=BOARD_CENTRE.tolist())
     add_board_geom(spec, body, HAND_EYE_BOARD)
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def _camera_targets(rng: np.random.Generator, n: int) -> list[np.ndarray]:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from evgrasp.assets.models import compile_spec
 from evgrasp.envs import SceneOptions, build_spec
 from evgrasp.envs.cameras import (
     camera_intrinsics,
@@ -34,7 +35,7 @@ def _scene_with_markers(mount: str):
             contype=0,
             conaffinity=0,
         )
-    model = spec.compile()
+    model = compile_spec(spec)
     data = mujoco.MjData(model)
     reset_home(model, data)
     return model, data

@@ -31,12 +31,41 @@ def dh_fk(q: np.ndarray) -> np.ndarray:
     return T
 
 
-@pytest.mark.parametrize("which", ["arm", "scene"])
+def _plain(name: str) -> mujoco.MjModel:
+    """A model file loaded by MuJoCo alone, as the viewer does (no evgrasp code)."""
+    return mujoco.MjModel.from_xml_path(str(asset_path("ur5e", name)))
+
+
+def test_scene_xml_is_the_complete_world() -> None:
+    m = _plain("scene.xml")
+    for j in ARM_JOINTS:
+        assert m.joint(j).id >= 0
+    assert m.site("flange").id >= 0 and m.site("tcp").id >= 0
+    assert {m.camera(i).name for i in range(m.ncam)} >= {"event_camera", "depth_camera"}
+    assert m.body("cube").id >= 0 and m.body("sponge").id >= 0
+    assert m.nkey == 1 and m.key("home").id == 0
+    # The home keyframe (defined once, in ur5e.xml) puts the arm at HOME_Q and leaves the
+    # cube where scene.xml places it.
+    from evgrasp.assets.arm import HOME_Q
+
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    assert np.allclose(d.qpos[arm_qpos_indices(m)], HOME_Q)
+    adr = m.joint("cube_joint").qposadr[0]
+    assert np.allclose(d.qpos[adr : adr + 3], m.body("cube").pos)
+
+
+def test_ur5e_xml_compiles_alone() -> None:
+    m = _plain("ur5e.xml")
+    assert m.site("flange").id >= 0 and m.nkey == 1
+    with pytest.raises(KeyError):
+        m.body("cube")
+
+
+@pytest.mark.parametrize("which", ["arm", "scene", "built"])
 def test_fk_matches_ur_dh(which: str, scene_model, rng) -> None:
-    if which == "arm":
-        model = mujoco.MjModel.from_xml_path(str(asset_path("ur5e", "ur5e.xml")))
-    else:
-        model = scene_model
+    model = {"arm": "ur5e.xml", "scene": "scene.xml"}.get(which)
+    model = _plain(model) if model else scene_model
     data = mujoco.MjData(model)
     qa = arm_qpos_indices(model)
     base = model.body("base").id

@@ -12,6 +12,7 @@
 -->
 <mujoco model="gripper_2f85_like">
   <compiler angle="radian" autolimits="true"/>
+  <!-- The same options as ur5e.xml, which attaches this model at its flange. -->
   <option integrator="implicitfast" timestep="0.002" cone="elliptic" impratio="10"/>
 
   <default>

@@ -1,15 +1,18 @@
 <!--
   evgrasp grasp scene: a table, a black sponge, a transparent acrylic cube, lights and the overhead
-  camera mount. World frame = the UR5e's controller base frame (the arm's `base` is attached at the
-  `robot_mount` site, at the world origin on the table top). Compiles standalone (world only);
-  evgrasp.envs.scene.build_scene() attaches ur5e.xml and gripper.xml and applies the scene options.
+  camera mount, and the arm: the complete world (open it in the MuJoCo viewer). World frame = the
+  UR5e's controller base frame: ur5e.xml (which attaches gripper.xml at its flange) is included
+  with its `base` at the world origin, the `robot_mount` site on the table top.
+  evgrasp.envs.scene.build_scene() applies the scene options (cube, lights, camera mount) to it.
 
   Geom groups: 0 world, 1 transparent objects (hidden from the depth render, like an active-stereo
   camera that sees through glass), 2 robot visuals, 3 robot collision, 4 sites.
 -->
 <mujoco model="evgrasp_scene">
   <compiler angle="radian" autolimits="true"/>
-  <option integrator="implicitfast" timestep="0.002" cone="elliptic" impratio="10"/>
+
+  <!-- The arm first: its joints lead qpos, as its home keyframe expects. -->
+  <include file="ur5e.xml"/>
 
   <visual>
     <!-- No headlight: lighting must not depend on which camera renders. -->

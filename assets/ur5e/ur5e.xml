@@ -15,7 +15,7 @@
 -->
 <mujoco model="ur5e">
   <compiler angle="radian" autolimits="true"/>
-  <option integrator="implicitfast" timestep="0.002"/>
+  <option integrator="implicitfast" timestep="0.002" cone="elliptic" impratio="10"/>
 
   <default>
     <default class="ur5e">
@@ -41,6 +41,7 @@
   </default>
 
   <asset>
+    <model name="gripper" file="gripper.xml"/>
     <material name="ur_blue" rgba="0.49 0.68 0.8 1" specular="0.5" shininess="0.3"/>
     <material name="ur_gray" rgba="0.75 0.75 0.75 1" specular="0.5" shininess="0.3"/>
     <material name="ur_black" rgba="0.05 0.05 0.05 1" specular="0.2" shininess="0.2"/>
@@ -109,6 +110,10 @@
                         pos="0 0 0.078"/>
                   <!-- UR tool0: z out of the tool flange. -->
                   <site name="flange" pos="0 0 0.0996"/>
+                  <!-- The gripper (and its camera bracket), attached at the flange. -->
+                  <frame name="tool_mount" pos="0 0 0.0996">
+                    <attach model="gripper" body="gripper_base" prefix=""/>
+                  </frame>
                 </body>
               </body>
             </body>
@@ -132,8 +137,12 @@
     <position name="wrist_3" class="size1" joint="wrist_3_joint"/>
   </actuator>
 
+  <!-- The one home keyframe: the arm's six joints and servos (MuJoCo fills the rest of a
+       larger model, e.g. the scene's cube, from its defaults; the gripper is open). -->
   <keyframe>
-    <key name="home" qpos="-1.5708 -1.5708 1.5708 -1.5708 -1.5708 0"
-         ctrl="-1.5708 -1.5708 1.5708 -1.5708 -1.5708 0"/>
+    <key name="home" qpos="-1.5707963267948966 -1.5707963267948966 1.5707963267948966
+                           -1.5707963267948966 -1.5707963267948966 0"
+         ctrl="-1.5707963267948966 -1.5707963267948966 1.5707963267948966
+               -1.5707963267948966 -1.5707963267948966 0"/>
   </keyframe>
 </mujoco>
