@@ -285,12 +285,3 @@ def cmd_run(args: argparse.Namespace) -> dict:
         status = "succeeded" if out["success"] else f"failed in {out['phase']}: {out['reason']}"
         print(f"{'grasp' if execute else 'planned grasp'} {status}")
     return out
-
-
-def register(sub) -> None:
-    p = sub.add_parser("run", help="run the grasp policy on the configured robot (dry run default)")
-    p.add_argument("--config", required=True, help="TOML configuration (see evgrasp.config)")
-    p.add_argument("--execute", action="store_true", help="actually move the arm")
-    p.add_argument("--yes", action="store_true", help="do not ask for confirmation")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_run)

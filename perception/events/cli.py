@@ -95,24 +95,6 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
     return result
 
 
-def register(sub) -> None:
-    register_emulate(sub)
-    register_events(sub)
-
-
-def register_emulate(sub) -> None:
-    p = sub.add_parser("emulate", help="emulate a static printed surface (PNG) for some seconds")
-    p.add_argument("image", help="PNG; gray value = reflectance (colour PNGs per channel)")
-    p.add_argument("--duration", type=float, required=True, help="seconds")
-    p.add_argument("--lux", type=float, required=True, help="illuminance on the surface [lux]")
-    p.add_argument("--preset", default="evk1-vga")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="output .npz")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_emulate)
-
-
 def cmd_events_info(args: argparse.Namespace) -> dict:
     from evgrasp.perception.events.io import iter_events
 
@@ -230,42 +212,3 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
 def _geometry_args(args: argparse.Namespace) -> dict:
     """Reader keywords from the common options (geometry, ``--strict``)."""
     return {"width": args.width, "height": args.height, "strict": args.strict}
-
-
-def register_events(sub) -> None:
-    p = sub.add_parser("events", help="inspect, convert and accumulate event files")
-    ev = p.add_subparsers(dest="events_command", required=True)
-
-    def common(q) -> None:
-        q.add_argument("--width", type=int, help="sensor width if the header lacks it")
-        q.add_argument("--height", type=int, help="sensor height if the header lacks it")
-        q.add_argument(
-            "--strict",
-            action="store_true",
-            help="time jumps that are not plausible counter wraps are errors, not warnings",
-        )
-        q.add_argument("--json", action="store_true")
-
-    q = ev.add_parser("info", help="format, geometry, count, time span, ON fraction, rate")
-    q.add_argument("file")
-    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
-    common(q)
-    q.set_defaults(func=cmd_events_info)
-
-    q = ev.add_parser("convert", help="convert between RAW EVT2/EVT3, DAT, HDF5 and NPZ")
-    q.add_argument("input")
-    q.add_argument("output")
-    q.add_argument("--in-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
-    q.add_argument("--out-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
-    common(q)
-    q.set_defaults(func=cmd_events_convert)
-
-    q = ev.add_parser("accumulate", help="accumulate [t0, t1) into a PNG (frame generator)")
-    q.add_argument("file")
-    q.add_argument("--t0", type=int, help="start in [us] (inclusive)")
-    q.add_argument("--t1", type=int, help="end in [us] (exclusive)")
-    q.add_argument("--out", required=True, help="output PNG")
-    q.add_argument("--mode", choices=["binary", "counts"], default="binary")
-    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
-    common(q)
-    q.set_defaults(func=cmd_events_accumulate)

@@ -1,11 +1,9 @@
-"""Registers ``evgrasp calibrate`` without importing MuJoCo until the command runs."""
+"""``evgrasp calibrate``: static event-camera calibration (simulated or recordings) and hand-eye."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    from evgrasp import cli
-
     p = sub.add_parser("calibrate", help="static event-camera calibration (and hand-eye)")
     p.add_argument("--sim", action="store_true", help="simulated captures with ground truth")
     p.add_argument("--hand-eye", action="store_true", help="eye-in-hand camera-to-flange")
@@ -37,4 +35,10 @@ def register(sub) -> None:
     p.add_argument("--images", help="write each view's event frame with its corners as PNG here")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cli._lazy("evgrasp.calibrate_command", "cmd_calibrate"))
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from evgrasp.calibrate_command import cmd_calibrate
+
+    return cmd_calibrate(args)

@@ -1,4 +1,5 @@
-"""``evgrasp ursim``: run the loopback UR controller emulator until Ctrl-C (or SIGTERM)."""
+"""``evgrasp ursim``: the loopback UR controller emulator until Ctrl-C (or SIGTERM), or
+one dashboard line sent to a running one (``--send``)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ def send_dashboard_line(host: str, line: str, timeout_s: float = 5.0) -> str:
         return f.readline().decode(errors="replace").strip()
 
 
-def cmd_ursim(args: argparse.Namespace) -> int | None:
+def run(args: argparse.Namespace) -> int | None:
     from evgrasp.envs.ursim.server import UrSimServer, check_loopback
 
     if args.send is not None:
@@ -63,4 +64,4 @@ def register(sub) -> None:
         help="instead of serving: send one dashboard line to the emulator at --host and print "
         "the answer (e.g. 'evgrasp status', 'evgrasp fault drop', 'evgrasp fault stall 2')",
     )
-    p.set_defaults(func=cmd_ursim)
+    p.set_defaults(func=run)

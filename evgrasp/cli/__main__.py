@@ -1,0 +1,5 @@
+"""``python -m evgrasp.cli``."""
+
+from evgrasp.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,27 @@
+"""``evgrasp bench emulator|io|env``: benchmarks, numbers as JSON."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="run a benchmark and report its numbers")
+    p.add_argument("target", choices=["emulator", "env", "io"])
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--frames", type=int, default=40)
+    p.add_argument("--steps", type=int, default=2000, help="state-mode steps (env)")
+    p.add_argument("--event-steps", type=int, default=50, help="events-mode steps (env)")
+    p.add_argument("--skip-memory", action="store_true")
+    p.add_argument(
+        "--run60-sensor-lux", type=float, default=0.2, help="uniform field of the 60 s run"
+    )
+    p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict:
+    from evgrasp.bench import cmd_bench
+
+    return cmd_bench(args)

@@ -1,0 +1,24 @@
+"""``evgrasp demo``: the scripted grasp demo (randomized episodes in MuJoCo)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the scripted grasp demo (randomized episodes in MuJoCo)")
+    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    p.add_argument("--video", help="MP4 of the first episodes (external view + event inset)")
+    p.add_argument("--video-episodes", type=int, default=1)
+    p.add_argument("--oracle", action="store_true", help="use the true cube pose (debugging)")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace):
+    from evgrasp.demo import cmd_demo
+
+    return cmd_demo(args)

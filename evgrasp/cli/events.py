@@ -1,0 +1,55 @@
+"""``evgrasp events info|convert|accumulate``: Prophesee RAW (EVT 2/3), DAT, HDF5, NPZ."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser("events", help="inspect, convert and accumulate event files")
+    ev = p.add_subparsers(dest="events_command", required=True)
+
+    def common(q) -> None:
+        q.add_argument("--width", type=int, help="sensor width if the header lacks it")
+        q.add_argument("--height", type=int, help="sensor height if the header lacks it")
+        q.add_argument(
+            "--strict",
+            action="store_true",
+            help="time jumps that are not plausible counter wraps are errors, not warnings",
+        )
+        q.add_argument("--json", action="store_true")
+
+    q = ev.add_parser("info", help="format, geometry, count, time span, ON fraction, rate")
+    q.add_argument("file")
+    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=_lazy("cmd_events_info"))
+
+    q = ev.add_parser("convert", help="convert between RAW EVT2/EVT3, DAT, HDF5 and NPZ")
+    q.add_argument("input")
+    q.add_argument("output")
+    q.add_argument("--in-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    q.add_argument("--out-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=_lazy("cmd_events_convert"))
+
+    q = ev.add_parser("accumulate", help="accumulate [t0, t1) into a PNG (frame generator)")
+    q.add_argument("file")
+    q.add_argument("--t0", type=int, help="start in [us] (inclusive)")
+    q.add_argument("--t1", type=int, help="end in [us] (exclusive)")
+    q.add_argument("--out", required=True, help="output PNG")
+    q.add_argument("--mode", choices=["binary", "counts"], default="binary")
+    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    common(q)
+    q.set_defaults(func=_lazy("cmd_events_accumulate"))
+
+
+def _lazy(name: str):
+    """The command function of :mod:`evgrasp.perception.events.cli`, imported when it runs."""
+
+    def run(args: argparse.Namespace) -> dict:
+        from evgrasp.perception.events import cli
+
+        return getattr(cli, name)(args)
+
+    return run
