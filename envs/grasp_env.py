@@ -43,21 +43,20 @@ from evgrasp.controllers.ik_controller import IKConfig, IKController
 from evgrasp.envs.cameras import camera_intrinsics, site_pose_world
 from evgrasp.envs.errors import EnvError, SceneError
 from evgrasp.envs.event_window import EventWindow, pool_factor
-from evgrasp.envs.randomization import RandomizationRanges, sample_scene
+from evgrasp.envs.randomization import RandomizationRanges
 from evgrasp.envs.rendering import DepthFrame, SceneRenderer
 from evgrasp.envs.scene import (
     ARM_JOINTS,
     HOME_Q,
     SPONGE_SIZE,
     SceneOptions,
-    apply_options,
     arm_dof_indices,
     arm_qpos_indices,
-    build_scene,
     cube_lift,
     sponge_top_world,
 )
 from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
+from evgrasp.envs.world import SimScene
 from evgrasp.perception.events.types import empty_events
 
 MAX_JOINT_VEL = 10.0
@@ -188,8 +187,8 @@ class TransparentCubeGraspEnv(gym.Env):
         cfg.validate()
         self.config, self.render_mode = cfg, render_mode
         self.metadata = {**self.metadata, "render_fps": round(1 / cfg.control_dt)}
-        self.model = build_scene(SceneOptions(cube_size=cfg.cube_size))
-        self.data = mujoco.MjData(self.model)
+        self._scene = SimScene.build(SceneOptions(cube_size=cfg.cube_size))
+        self.model, self.data = self._scene.model, self._scene.data
         self.robot = MujocoRobot(self.model, self.data)
         self._n_sub = round(cfg.control_dt / self.robot.control_period_s)
         self.ik = IKController(config=IKConfig(dt=cfg.control_dt))
@@ -292,9 +291,9 @@ class TransparentCubeGraspEnv(gym.Env):
         rng = self.np_random
         opts = (options or {}).get("scene")
         if opts is None:
-            opts = sample_scene(rng, SceneOptions(cube_size=self.config.cube_size),
-                                self.config.randomization)  # fmt: skip
-        apply_options(self.model, self.data, opts)
+            self._scene.randomize(rng, self.config.randomization)
+        else:
+            self._scene.apply(opts)
         self.robot.place(self._q0)
         self.robot.set_gripper(0)
         mujoco.mj_forward(self.model, self.data)

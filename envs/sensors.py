@@ -14,27 +14,21 @@ import mujoco
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
-    SceneOptions,
-    apply_options,
     arm_qpos_indices,
-    build_scene,
     cube_lift,
 )
 from evgrasp.envs.sim_robot import static_view
+from evgrasp.envs.world import SimScene
 
 
 class SceneTwin:
     """The scene of seed ``seed`` (as ``evgrasp ursim --seed`` builds it), arm set from ``q``."""
 
     def __init__(self, seed: int) -> None:
-        opts = sample_scene(np.random.default_rng(seed), SceneOptions())
-        self.options = opts
-        self.model = build_scene(SceneOptions(cube_size=opts.cube_size))
-        self.data = mujoco.MjData(self.model)
-        apply_options(self.model, self.data, opts)
+        scene = SimScene.random(seed)
+        self.options, self.model, self.data = scene.options, scene.model, scene.data
         self.renderer = SceneRenderer(self.model)
         self._qa = arm_qpos_indices(self.model)
 

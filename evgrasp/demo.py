@@ -29,11 +29,10 @@ from evgrasp.envs.scene import (
     HOME_Q,
     SPONGE_SIZE,
     SceneOptions,
-    build_scene,
     cube_lift,
-    reset_home,
 )
 from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
+from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
@@ -103,7 +102,8 @@ class World:
     """One compiled scene and its renderers, reused across episodes (randomized in place)."""
 
     def __init__(self, options: SceneOptions | None = None) -> None:
-        self.model = build_scene(options or SceneOptions())
+        self.scene = SimScene.build(options)
+        self.model = self.scene.model
         self.renderer = SceneRenderer(self.model)
         self.observe: list[np.ndarray] | None = None
 
@@ -117,18 +117,14 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
     perception (tests inject failures this way). With a ``world`` the scene is randomized in
     place instead of being rebuilt."""
-    from evgrasp.envs.scene import apply_options
 
     rng = np.random.default_rng(seed)
     opts = options or sample_scene(rng, SceneOptions())
     own = world is None
     world = world or World(opts)
-    model = world.model
-    data = mujoco.MjData(model)
-    if own:
-        reset_home(model, data)
-    else:
-        apply_options(model, data, opts)
+    model, data = world.model, world.scene.data
+    if not own:
+        world.scene.apply(opts)
     check, collisions = _collision_counter(model)
     recorder = Recorder(model) if record else None
 

@@ -27,14 +27,12 @@ from evgrasp.envs.cameras import (
     camera_pose_world,
 )
 from evgrasp.envs.observation import observation_pose, servo_to
-from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
     SPONGE_SIZE,
     SceneOptions,
-    build_scene,
-    reset_home,
 )
+from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.events import EventEmulator
@@ -114,10 +112,8 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
     with Progress(trials + empty_trials, "detect", enabled=not quiet) as bar:
         for k in range(trials + empty_trials):
             with_cube = k < trials
-            opts = sample_scene(rng, SceneOptions(include_cube=with_cube))
-            model = build_scene(opts)
-            data = mujoco.MjData(model)
-            reset_home(model, data)
+            scene = SimScene.random(rng, SceneOptions(include_cube=with_cube))
+            opts, model, data = scene.options, scene.model, scene.data
             servo_to(model, data, observation_pose(model))
             renderer = SceneRenderer(model)
             em = EventEmulator(seed=int(rng.integers(2**31)))

@@ -19,16 +19,13 @@ import numpy as np
 
 from evgrasp.controllers.ik_controller import IKController, cartesian_path
 from evgrasp.core.transforms import pose_from_rotvec, site_pose_world
-from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.scene import (
     HOME_Q,
-    SceneOptions,
-    apply_options,
     arm_qpos_indices,
-    build_scene,
     cube_lift,
 )
 from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
+from evgrasp.envs.world import SimScene
 
 MAX_JOINT_SPEED = math.pi
 """UR5e joint speed limit in [rad/s]."""
@@ -67,13 +64,8 @@ class UrPlant:
     dt = 0.002
 
     def __init__(self, seed: int | None = 0) -> None:
-        opts = SceneOptions()
-        if seed is not None:
-            opts = sample_scene(np.random.default_rng(seed), opts)
-        self.options = opts
-        self.model = build_scene(SceneOptions(cube_size=opts.cube_size))
-        self.data = mujoco.MjData(self.model)
-        apply_options(self.model, self.data, opts)
+        scene = SimScene.random(seed) if seed is not None else SimScene.build()
+        self.options, self.model, self.data = scene.options, scene.model, scene.data
         self.robot = MujocoRobot(self.model, self.data)
         self.robot.servo_joints(HOME_Q)
         self.lock = threading.RLock()
