@@ -64,6 +64,19 @@ def check_workspace(kin: ArmKinematics, q: np.ndarray, cfg: UrRtdeConfig) -> Non
         )
 
 
+def guard_joint_target(
+    q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_step: float
+) -> np.ndarray:
+    """The joint target that may be sent after ``ref`` [rad]: 6 finite values (else
+    ControllerError), wrapped to the turn nearest ``ref``, clamped to [lower, upper] and
+    moved at most ``max_step`` [rad] per joint (the speed cap times the servo period)."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (6,) or not np.all(np.isfinite(q)):
+        raise ControllerError(f"joint target must be 6 finite values, got {q.tolist()}")
+    q = np.clip(wrap_to_pi(q, ref), lower, upper)
+    return ref + np.clip(q - ref, -max_step, max_step)
+
+
 class UrRtdeRobot:
     """Args: config, gripper (a :class:`RobotiqSocketGripper` or None), ``execute`` (connect
     the control interface; False = read-only).
@@ -134,13 +147,9 @@ class UrRtdeRobot:
 
     # ----------------------------------------------------------------- guards
     def _guard_joint_target(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ControllerError(f"joint target must be 6 finite values, got {q.tolist()}")
         ref = self._q_cmd if self._q_cmd is not None else self.joint_positions()
-        q = np.clip(wrap_to_pi(q, ref), self.kin.lower, self.kin.upper)
         step = self.c_cfg.max_joint_speed * self.control_period_s
-        return ref + np.clip(q - ref, -step, step)
+        return guard_joint_target(q, ref, self.kin.lower, self.kin.upper, step)
 
     def check_workspace(self, q: np.ndarray) -> None:
         """Raise ControllerError when the TCP at joints ``q`` leaves the workspace box."""

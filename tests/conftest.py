@@ -13,6 +13,17 @@ import evgrasp  # noqa: F401
 sys.path.insert(0, str(Path(__file__).parent))
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+"""Reference data beside the project root (``../shared/data``); absent on some machines."""
+
+
+@pytest.fixture(scope="session")
+def evt2_sample() -> Path:
+    """The real Prophesee Gen3 VGA EVT 2.0 recording (``../shared/data/evt2_sample.raw``);
+    the test is skipped when it is absent. The one place test data paths come from."""
+    path = SHARED_DATA / "evt2_sample.raw"
+    if not path.exists():
+        pytest.skip("shared/data/evt2_sample.raw not present")
+    return path
 
 
 @pytest.fixture

@@ -183,3 +183,24 @@ def test_yaml_reader_rejects_other_files(tmp_path) -> None:
         read_opencv_yaml(bad)
     with pytest.raises(PerceptionError, match="does not exist"):
         read_opencv_yaml(tmp_path / "none.yaml")
+
+
+def test_calibration_yaml_round_trip_and_ros_camera_info(tmp_path) -> None:
+    from evgrasp.perception.calibration import Intrinsics
+    from evgrasp.perception.calibration_io import (
+        read_opencv_yaml,
+        read_rms,
+        write_opencv_yaml,
+        write_ros_camera_info,
+    )
+
+    intr = Intrinsics(552.1, 568.2, 311.3, 251.4, 0.0, 0.021, -0.238)
+    T = np.eye(4)
+    T[:3, 3] = [0.01, -0.02, 0.03]
+    path = write_opencv_yaml(tmp_path / "calib.yaml", intr, 640, 480, 0.045, T)
+    back, w, h, T_back = read_opencv_yaml(path)
+    assert (w, h) == (640, 480) and read_rms(path) == pytest.approx(0.045)
+    assert back.as_dict() == pytest.approx(intr.as_dict(), abs=1e-9)
+    assert np.allclose(T_back, T)
+    ros = write_ros_camera_info(tmp_path / "camera_info.yaml", intr, 640, 480).read_text()
+    assert "image_width: 640" in ros and "plumb_bob" in ros and "552.1" in ros

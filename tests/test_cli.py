@@ -8,10 +8,6 @@ import sys
 import tempfile
 
 import cv2
-import pytest
-from conftest import SHARED_DATA
-
-SAMPLE = SHARED_DATA / "evt2_sample.raw"
 
 
 def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -142,9 +138,8 @@ def test_events_bad_files_exit_nonzero(tmp_path) -> None:
     assert not (tmp_path / "out.dat").exists()
 
 
-@pytest.mark.skipif(not SAMPLE.exists(), reason="shared/data/evt2_sample.raw not present")
-def test_events_info_on_the_real_sample() -> None:
-    proc = run_cli("events", "info", str(SAMPLE), "--json")
+def test_events_info_on_the_real_sample(evt2_sample) -> None:
+    proc = run_cli("events", "info", str(evt2_sample), "--json")
     info = json.loads(proc.stdout.strip().splitlines()[-1])
     assert (info["count"], info["t_first_us"], info["t_last_us"]) == (539481, 1317888, 1367888)
     assert (info["width"], info["height"]) == (640, 480)

@@ -15,7 +15,6 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -150,9 +149,8 @@ def test_real_wraps_still_unwrap_silently(tmp_path, rng) -> None:
         assert np.array_equal(back, ev) and info.time_jumps == 0 and not warned, fmt
 
 
-@pytest.mark.skipif(not (SHARED_DATA / "evt2_sample.raw").exists(), reason="no shared sample")
-def test_real_recording_has_no_time_jumps() -> None:
-    _, info, warned = read_quiet(SHARED_DATA / "evt2_sample.raw")
+def test_real_recording_has_no_time_jumps(evt2_sample) -> None:
+    _, info, warned = read_quiet(evt2_sample)
     assert info.time_jumps == 0 and not warned
 
 

@@ -7,7 +7,6 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -21,7 +20,6 @@ from evgrasp.perception.events.io import (
 )
 from evgrasp.perception.events.types import make_events
 
-SAMPLE = SHARED_DATA / "evt2_sample.raw"
 SAMPLE_SHA256 = "27ca511eb34f92d8a041152dd0bbe3ba9972e6fec820353937fe55a31eabbd60"
 
 
@@ -30,17 +28,16 @@ def synthetic(n: int, rng: np.random.Generator, t_max: int = 50_000_000, w=640, 
     return make_events(t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n))
 
 
-@pytest.mark.skipif(not SAMPLE.exists(), reason="shared/data/evt2_sample.raw not present")
-def test_real_gen3_sample_decodes_exactly() -> None:
-    assert hashlib.sha256(SAMPLE.read_bytes()).hexdigest() == SAMPLE_SHA256
-    events, info = read_events(SAMPLE)
+def test_real_gen3_sample_decodes_exactly(evt2_sample) -> None:
+    assert hashlib.sha256(evt2_sample.read_bytes()).hexdigest() == SAMPLE_SHA256
+    events, info = read_events(evt2_sample)
     assert info.format == "evt2" and (info.width, info.height) == (640, 480)
     assert len(events) == 539_481
     assert events["t"][0] == 1_317_888 and events["t"][-1] == 1_367_888
     assert events["p"].mean() == pytest.approx(0.6819, abs=5e-5)
     assert info.header["plugin_name"] == "hal_plugin_gen3_fx3"
     # Chunked reading gives the same events.
-    chunks = list(iter_events(SAMPLE, chunk=50_000))
+    chunks = list(iter_events(evt2_sample, chunk=50_000))
     assert len(chunks) > 5
     assert np.array_equal(np.concatenate(chunks), events)
 

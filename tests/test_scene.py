@@ -82,3 +82,21 @@ def test_depth_sees_the_sponge_through_the_cube(rng) -> None:
     assert 0 < np.std(valid) < 0.003
     assert (depth == 0).mean() > 0.001
     renderer.close()
+
+
+def test_scene_factory_is_seeded_and_randomizes_in_place() -> None:
+    from evgrasp.envs.world import SimScene
+
+    a, b = SimScene.random(3), SimScene.random(3)
+    assert a.options == b.options and np.array_equal(a.data.qpos, b.data.qpos)
+    assert SimScene.random(4).options != a.options
+    rng = np.random.default_rng(0)
+    model = a.model
+    new = a.randomize(rng)
+    assert a.model is model and new.cube_size == a.options.cube_size and new != b.options
+    adr = model.joint("cube_joint").qposadr[0]
+    sponge = model.body("sponge").pos
+    assert np.allclose(a.data.qpos[adr : adr + 2], np.add(sponge[:2], new.cube_xy))
+    empty = SimScene.build(SceneOptions(include_cube=False))
+    with pytest.raises(KeyError):
+        empty.model.body("cube")
