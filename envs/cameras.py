@@ -12,49 +12,15 @@ sensor centre is at W/2 in edge coordinates, hence the half pixel).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
+from evgrasp.core.camera import CameraModel
 from evgrasp.core.transforms import site_pose_world
 from evgrasp.envs.errors import SceneError
 
 MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 """Rotation from a MuJoCo camera frame to the OpenCV camera frame (and back; it is symmetric)."""
-
-
-@dataclass(frozen=True)
-class PinholeIntrinsics:
-    """Pinhole intrinsics of one camera in OpenCV convention.
-
-    Attributes:
-        width: Image width in [px].
-        height: Image height in [px].
-        fx: Focal length along x in [px].
-        fy: Focal length along y in [px].
-        cx: Principal point x in [px] (OpenCV: centre of the top-left pixel is (0, 0)).
-        cy: Principal point y in [px].
-    """
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    @property
-    def K(self) -> np.ndarray:
-        """Camera matrix. Shape (3, 3)."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def project(self, points_cam: np.ndarray) -> np.ndarray:
-        """Project points given in the OpenCV camera frame. Shape (N, 3) -> (N, 2) in [px]."""
-        p = np.atleast_2d(np.asarray(points_cam, dtype=float))
-        return np.stack(
-            [self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1
-        )
 
 
 def _camera_id(model: mujoco.MjModel, camera: str) -> int:
@@ -64,7 +30,7 @@ def _camera_id(model: mujoco.MjModel, camera: str) -> int:
     return cid
 
 
-def camera_intrinsics(model: mujoco.MjModel, camera: str) -> PinholeIntrinsics:
+def camera_intrinsics(model: mujoco.MjModel, camera: str) -> CameraModel:
     """Intrinsics of a camera that was defined with ``sensorsize`` (as evgrasp's are)."""
     cid = _camera_id(model, camera)
     width, height = (int(v) for v in model.cam_resolution[cid])
@@ -73,7 +39,7 @@ def camera_intrinsics(model: mujoco.MjModel, camera: str) -> PinholeIntrinsics:
         raise SceneError(f"camera {camera!r} has no sensorsize; evgrasp needs explicit intrinsics")
     fx_m, fy_m, px_m, py_m = model.cam_intrinsic[cid]
     pitch_x, pitch_y = sensor[0] / width, sensor[1] / height
-    return PinholeIntrinsics(
+    return CameraModel(
         width=width,
         height=height,
         fx=fx_m / pitch_x,
@@ -109,10 +75,19 @@ def camera_to_flange(model: mujoco.MjModel, camera: str) -> np.ndarray:
 
 
 def world_to_pixels(
-    intr: PinholeIntrinsics, T_world_cam: np.ndarray, points_world: np.ndarray
+    intr: CameraModel, T_world_cam: np.ndarray, points_world: np.ndarray
 ) -> np.ndarray:
     """Project world points through a camera at pose ``T_world_cam``. (N, 3) -> (N, 2) [px]."""
     p = np.atleast_2d(np.asarray(points_world, dtype=float))
     T_cam_world = np.linalg.inv(T_world_cam)
     pc = p @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     return intr.project(pc)
+
+
+def mounted_camera(
+    model: mujoco.MjModel, camera: str, intrinsics: CameraModel | None = None
+) -> CameraModel:
+    """The camera model of MuJoCo camera ``camera`` with its pose in the flange frame:
+    intrinsics from the model, or ``intrinsics`` (a sensor preset's, a calibration's)."""
+    cam = intrinsics if intrinsics is not None else camera_intrinsics(model, camera)
+    return cam.with_pose(camera_to_flange(model, camera))

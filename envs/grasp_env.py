@@ -149,14 +149,6 @@ class GraspEnvConfig:
         SceneOptions(cube_size=self.cube_size).validate()
 
 
-def _scale_K(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
-    """Intrinsics of an image resized by (sx, sy) (pixel centres at integer coordinates)."""
-    out = K.astype(float).copy()
-    out[0, 0], out[1, 1] = K[0, 0] * sx, K[1, 1] * sy
-    out[0, 2], out[1, 2] = (K[0, 2] + 0.5) * sx - 0.5, (K[1, 2] + 0.5) * sy - 0.5
-    return out
-
-
 def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
     q = np.empty(4)
     mujoco.mju_axisAngle2Quat(q, w / max(np.linalg.norm(w), 1e-300), float(np.linalg.norm(w)))
@@ -246,19 +238,15 @@ class TransparentCubeGraspEnv(gym.Env):
     def camera_models(self):
         """(event, depth) :class:`~evgrasp.perception.cube_perception.CameraModel` at the
         sizes this environment observes (the depth intrinsics scaled to ``depth_size``)."""
-        from evgrasp.envs.cameras import camera_to_flange
-        from evgrasp.perception.cube_perception import CameraModel
+        from evgrasp.envs.cameras import mounted_camera
         from evgrasp.perception.events import get_preset
 
         p = self.emulator.preset if self.config.obs_mode == "events" else get_preset("evk1-vga")
         w, h = self.config.event_size
-        s = w / p.width
-        event = CameraModel(_scale_K(p.K, s, s), p.dist_coeffs,
-                            camera_to_flange(self.model, "event_camera"), (h, w))  # fmt: skip
-        intr = camera_intrinsics(self.model, "depth_camera")
+        event = mounted_camera(self.model, "event_camera", p.camera.resized(w, h))
         dw, dh = self.config.depth_size
-        depth = CameraModel(_scale_K(intr.K, dw / intr.width, dh / intr.height), np.zeros(5),
-                            camera_to_flange(self.model, "depth_camera"), (dh, dw))  # fmt: skip
+        depth_intr = camera_intrinsics(self.model, "depth_camera").resized(dw, dh)
+        depth = mounted_camera(self.model, "depth_camera", depth_intr)
         return event, depth
 
     def _make_obs_space(self) -> spaces.Dict:

@@ -28,7 +28,7 @@ from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
 from evgrasp.perception.board_detection import BoardSpec
 from evgrasp.perception.calibration import (
-    Intrinsics,
+    CameraModel,
     board_pose,
     detect_views,
     hand_eye,
@@ -70,7 +70,7 @@ def _camera_targets(rng: np.random.Generator, n: int) -> list[np.ndarray]:
 
 
 def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
-                     intrinsics: Intrinsics | None = None) -> dict:  # fmt: skip
+                     intrinsics: CameraModel | None = None) -> dict:  # fmt: skip
     """Simulate ``n`` static views and calibrate camera-to-flange; errors against the model."""
     if n < 3:
         raise UsageError(f"--poses must be >= 3 for hand-eye, got {n}")
@@ -100,8 +100,9 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
                 mujoco.mj_forward(model, data)
                 rad = renderer.radiance(data, supersample=SUPERSAMPLE)
                 T_cam_board = np.linalg.inv(camera_pose_world(model, data, "event_camera"))
+                K = em.preset.camera.K
                 levels.append(board_radiance_levels(
-                    rad, T_cam_board @ T_world_board, HAND_EYE_BOARD, em.preset.K, SUPERSAMPLE
+                    rad, T_cam_board @ T_world_board, HAND_EYE_BOARD, K, SUPERSAMPLE
                 ))  # fmt: skip
                 em.reset(rad)
                 frames.append(em.accumulate_static(rad, accumulate))

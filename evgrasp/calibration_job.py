@@ -25,8 +25,8 @@ from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.perception.board_detection import MODES, BoardSpec
 from evgrasp.perception.calibration import (
     CalibrationResult,
+    CameraModel,
     FlatField,
-    Intrinsics,
     calibrate_groups,
     calibrate_views,
     detect_views,
@@ -44,10 +44,10 @@ FLAT_SECONDS = 120.0
 every view's)."""
 
 
-def truth_intrinsics(preset: SensorPreset) -> Intrinsics:
+def truth_intrinsics(preset: SensorPreset) -> CameraModel:
     """The intrinsics the emulator's preset projects with (the simulation's ground truth)."""
     p = preset
-    return Intrinsics(p.fx, p.fy, p.cx, p.cy, 0.0, p.k1, p.k2)
+    return p.camera
 
 
 def simulate_flat_field(em: EventEmulator, dark: float, bright: float,
@@ -85,7 +85,7 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
                 T = sample_board_pose(rng, model, board)
                 place_board(model, data, T)
                 rad = renderer.radiance(data, supersample=SUPERSAMPLE)
-                levels.append(board_radiance_levels(rad, T, board, em.preset.K, SUPERSAMPLE))
+                levels.append(board_radiance_levels(rad, T, board, em.preset.camera.K, SUPERSAMPLE))
                 em.reset(rad)
                 if events:
                     from evgrasp.perception.events.accumulate import count_frames
@@ -111,7 +111,7 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
     return frames, flat, truth_intrinsics(em.preset)
 
 
-def _result_dict(res: CalibrationResult, truth: Intrinsics | None) -> dict:
+def _result_dict(res: CalibrationResult, truth: CameraModel | None) -> dict:
     out = {"intrinsics": res.intrinsics.as_dict(), "rms_px": res.rms_px,
            "n_views": len(res.used_views), "dropped_views": res.dropped_views,
            "view_rms_px": res.view_rms_px, "skew_estimated": False}  # fmt: skip
@@ -125,7 +125,7 @@ def _result_dict(res: CalibrationResult, truth: Intrinsics | None) -> dict:
 
 
 def calibrate_frames(frames: list, flat: FlatField | None, board: BoardSpec,
-                     size: tuple[int, int], truth: Intrinsics | None,
+                     size: tuple[int, int], truth: CameraModel | None,
                      durations: list[float] | None = None, quiet: bool = True) -> dict:  # fmt: skip
     """Detection in all three modes, calibration on the ``extra`` detections, groups.
 

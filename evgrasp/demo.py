@@ -21,7 +21,7 @@ from evgrasp.core.errors import UsageError
 from evgrasp.core.files import log
 from evgrasp.core.progress import Progress
 from evgrasp.detect_job import annotate
-from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
+from evgrasp.envs.cameras import mounted_camera
 from evgrasp.envs.observation import observation_poses
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
@@ -34,7 +34,7 @@ from evgrasp.envs.scene import (
 from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
 from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubePose
-from evgrasp.perception.cube_perception import CameraModel, CubePerception
+from evgrasp.perception.cube_perception import CubePerception
 from evgrasp.perception.events import EventEmulator
 
 
@@ -138,14 +138,8 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     em = EventEmulator(seed=int(rng.integers(2**31)))
     events = MujocoEventSource(robot, em, renderer)
     depth = MujocoDepthSource(robot, renderer, rng)
-    p = em.preset
-    ev_cam = CameraModel(
-        p.K, p.dist_coeffs, camera_to_flange(model, "event_camera"), (p.height, p.width)
-    )
-    di = camera_intrinsics(model, "depth_camera")
-    dp_cam = CameraModel(
-        di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
-    )
+    ev_cam = mounted_camera(model, "event_camera", em.preset.camera)
+    dp_cam = mounted_camera(model, "depth_camera")
     if perception_factory is not None:
         perception = perception_factory(model, data, opts)
     elif oracle:

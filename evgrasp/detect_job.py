@@ -52,13 +52,13 @@ class Observation:
     window_s: float
 
 
-def detect_and_localise(obs: Observation, model, cube_size: float, K, dist):
-    """The policy's perception on one simulated observation (camera poses from the sim)."""
-    intr = camera_intrinsics(model, "depth_camera")
+def detect_and_localise(obs: Observation, model, cube_size: float, camera: CameraModel):
+    """The policy's perception on one simulated observation (camera poses from the sim):
+    ``camera`` is the event camera's model (preset or calibration)."""
     # Express both cameras relative to the event camera (the "flange" here is the camera).
-    event = CameraModel(K, dist, np.eye(4), tuple(obs.counts.shape[-2:]))
-    depth = CameraModel(intr.K, np.zeros(5), np.linalg.inv(obs.T_world_cam) @ obs.T_world_depth,
-                        (intr.height, intr.width))  # fmt: skip
+    event = camera.with_pose(np.eye(4))
+    T_cam_depth = np.linalg.inv(obs.T_world_cam) @ obs.T_world_depth
+    depth = camera_intrinsics(model, "depth_camera").with_pose(T_cam_depth)
     perception = CubePerception(event, depth, cube_size, SPONGE_SIZE[2])
     return perception.locate(obs.counts, obs.window_s, obs.depth, obs.T_world_cam)
 
@@ -125,11 +125,8 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
             counts = em.accumulate_static(rad, window)
             obs = Observation(counts, depth, camera_pose_world(model, data, "event_camera"),
                               camera_pose_world(model, data, "depth_camera"), window)  # fmt: skip
-            if intr_override is not None:
-                K, dist = intr_override.K, intr_override.dist
-            else:
-                K, dist = em.preset.K, em.preset.dist_coeffs
-            det, pose = detect_and_localise(obs, model, opts.cube_size, K, dist)
+            camera = intr_override if intr_override is not None else em.preset.camera
+            det, pose = detect_and_localise(obs, model, opts.cube_size, camera)
             times.append(time.perf_counter() - t0)
             renderer.close()
             if with_cube:

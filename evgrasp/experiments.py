@@ -73,7 +73,7 @@ def _project_rect(em: EventEmulator, model, data, rect, shrink: float = 0.2, z: 
     T = np.linalg.inv(camera_pose_world(model, data, "event_camera"))
     rvec, _ = cv2.Rodrigues(T[:3, :3])
     p = em.preset
-    uv, _ = cv2.projectPoints(corners, rvec, T[:3, 3], p.K, p.dist_coeffs)
+    uv, _ = cv2.projectPoints(corners, rvec, T[:3, 3], p.camera.K, p.camera.dist)
     mask = np.zeros((p.height, p.width), np.uint8)
     cv2.fillConvexPoly(mask, np.round(uv.reshape(-1, 2)).astype(np.int32), 1)
     return mask.astype(bool)

@@ -51,29 +51,22 @@ def run_exit(success: bool, aborted: bool, moved: bool) -> RunExit:
 
 def _perception(cfg: RunConfig, model, cube_size: float):
     """CubePerception from the calibration file (intrinsics + hand-eye) or the model's truth."""
-    from evgrasp.envs.cameras import camera_intrinsics, camera_to_flange
+    from evgrasp.envs.cameras import mounted_camera
     from evgrasp.envs.scene import SPONGE_SIZE
-    from evgrasp.perception.cube_perception import CameraModel, CubePerception
+    from evgrasp.perception.cube_perception import CubePerception
     from evgrasp.perception.events import get_preset
 
     p = get_preset("evk1-vga")
-    K, dist = p.K, p.dist_coeffs
-    T_fc = camera_to_flange(model, "event_camera")
+    event = mounted_camera(model, "event_camera", p.camera)
     if cfg.calibration_file:
         from evgrasp.perception.calibration_io import read_opencv_yaml
 
         intr, w, h, T = read_opencv_yaml(cfg.calibration_file)
         if (w, h) != (p.width, p.height):
             raise ConfigError(f"{cfg.calibration_file}: {w}x{h} does not match the 640x480 camera")
-        K, dist = intr.K, np.array([intr.k1, intr.k2, 0, 0, 0])
-        T_fc = T if T is not None else T_fc
-    di = camera_intrinsics(model, "depth_camera")
-    dcam = CameraModel(
-        di.K, np.zeros(5), camera_to_flange(model, "depth_camera"), (di.height, di.width)
-    )
-    return CubePerception(
-        CameraModel(K, dist, T_fc, (p.height, p.width)), dcam, cube_size, SPONGE_SIZE[2]
-    )
+        event = intr.with_pose(T if T is not None else event.T_flange_cam)
+    depth = mounted_camera(model, "depth_camera")
+    return CubePerception(event, depth, cube_size, SPONGE_SIZE[2])
 
 
 def _confirm(cfg: RunConfig, assume_yes: bool) -> None:

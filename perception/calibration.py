@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from evgrasp.core.camera import CameraModel
 from evgrasp.perception.board_detection import BoardDetection, BoardSpec, detect_board
 from evgrasp.perception.corner_model import fit_corners
 from evgrasp.perception.errors import PerceptionError
@@ -36,34 +37,10 @@ MIN_VIEWS = 4
 
 
 @dataclass
-class Intrinsics:
-    """Pinhole + radial distortion (OpenCV), pixels."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    skew: float = 0.0
-    k1: float = 0.0
-    k2: float = 0.0
-
-    @property
-    def K(self) -> np.ndarray:
-        return np.array([[self.fx, self.skew, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-    @property
-    def dist(self) -> np.ndarray:
-        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
-
-    def as_dict(self) -> dict:
-        return {k: float(getattr(self, k)) for k in ("fx", "fy", "cx", "cy", "skew", "k1", "k2")}
-
-
-@dataclass
 class CalibrationResult:
     """Result of :func:`calibrate_views`."""
 
-    intrinsics: Intrinsics
+    intrinsics: CameraModel
     rms_px: float
     width: int
     height: int
@@ -178,8 +155,7 @@ def calibrate_views(detections: list[BoardDetection], board: BoardSpec, size: tu
             idx = [idx[k] for k in keep]
             obj, img = [objp] * len(idx), [img[k] for k in keep]
             rms, K, D, rv, tv, errs = _calibrate(obj, img, size)
-    intr = Intrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), 0.0,
-                      float(D.ravel()[0]), float(D.ravel()[1]))  # fmt: skip
+    intr = CameraModel.from_matrix(K, D, size[0], size[1])
     return CalibrationResult(intr, float(rms), size[0], size[1], errs, idx, dropped, list(rv),
                              list(tv))  # fmt: skip
 
@@ -201,7 +177,7 @@ def calibrate_groups(detections: list[BoardDetection], board: BoardSpec, size: t
     return out
 
 
-def board_pose(detection: BoardDetection, board: BoardSpec, intr: Intrinsics) -> np.ndarray:
+def board_pose(detection: BoardDetection, board: BoardSpec, intr: CameraModel) -> np.ndarray:
     """Board pose in the OpenCV camera frame by ``cv2.solvePnP``. (4, 4)."""
     if not detection.found:
         raise PerceptionError("no board in this view")

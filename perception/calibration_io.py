@@ -8,12 +8,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from evgrasp.core.camera import CameraModel
 from evgrasp.core.files import atomic_path
-from evgrasp.perception.calibration import Intrinsics
 from evgrasp.perception.errors import PerceptionError
 
 
-def write_opencv_yaml(path: str | os.PathLike, intr: Intrinsics, width: int, height: int,
+def write_opencv_yaml(path: str | os.PathLike, intr: CameraModel, width: int, height: int,
                       rms_px: float | None = None, T_flange_camera: np.ndarray | None = None,
                       ) -> Path:  # fmt: skip
     """``camera_matrix``, ``distortion_coefficients``, size, RMS and optional hand-eye 4x4."""
@@ -33,7 +33,7 @@ def write_opencv_yaml(path: str | os.PathLike, intr: Intrinsics, width: int, hei
     return p
 
 
-def read_opencv_yaml(path: str | os.PathLike) -> tuple[Intrinsics, int, int, np.ndarray | None]:
+def read_opencv_yaml(path: str | os.PathLike) -> tuple[CameraModel, int, int, np.ndarray | None]:
     """(intrinsics, width, height, T_flange_camera or None) from :func:`write_opencv_yaml`."""
     p = Path(path)
     if not p.is_file():
@@ -50,7 +50,7 @@ def read_opencv_yaml(path: str | os.PathLike) -> tuple[Intrinsics, int, int, np.
     if K is None or D is None or K.shape != (3, 3):
         raise PerceptionError(f"{path}: not an evgrasp/OpenCV calibration file (no camera_matrix)")
     d = D.ravel()
-    intr = Intrinsics(K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1], d[0], d[1] if d.size > 1 else 0)
+    intr = CameraModel.from_matrix(K, d, w, h)
     return intr, w, h, T if T is not None and T.shape == (4, 4) else None
 
 
@@ -64,7 +64,7 @@ def read_rms(path: str | os.PathLike) -> float | None:
         fs.release()
 
 
-def write_ros_camera_info(path: str | os.PathLike, intr: Intrinsics, width: int, height: int,
+def write_ros_camera_info(path: str | os.PathLike, intr: CameraModel, width: int, height: int,
                           camera_name: str = "event_camera") -> Path:  # fmt: skip
     """ROS ``camera_info`` YAML (plumb_bob), as camera_calibration_parsers reads it."""
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
+from evgrasp.core.camera import CameraModel
 from evgrasp.perception.cube_detection import (
     CubeDetection,
     CubePose,
@@ -14,16 +13,6 @@ from evgrasp.perception.cube_detection import (
     localise,
     silhouette_mask,
 )
-
-
-@dataclass
-class CameraModel:
-    """Intrinsics (OpenCV K, distortion) and the camera's pose in the flange frame (4x4)."""
-
-    K: np.ndarray
-    dist: np.ndarray
-    T_flange_cam: np.ndarray
-    shape: tuple[int, int]
 
 
 class CubePerception:

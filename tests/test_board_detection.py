@@ -33,7 +33,7 @@ def capture():
     grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * board.square_size
     pts = np.hstack([grid, np.zeros((len(grid), 1))]) + board.inner_corner_origin()
     rvec, _ = cv2.Rodrigues(T[:3, :3])
-    truth, _ = cv2.projectPoints(pts, rvec, T[:3, 3], em.preset.K, em.preset.dist_coeffs)
+    truth, _ = cv2.projectPoints(pts, rvec, T[:3, 3], em.preset.camera.K, em.preset.camera.dist)
     return counts, spec, truth.reshape(-1, 2)
 
 

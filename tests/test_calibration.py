@@ -47,12 +47,12 @@ def test_sim_calibration_small_close_to_truth(tmp_path) -> None:
 
 
 def test_hand_eye_small_adds_camera_to_flange_to_the_calibration_file(tmp_path) -> None:
-    from evgrasp.perception.calibration import Intrinsics
+    from evgrasp.core.camera import CameraModel
     from evgrasp.perception.calibration_io import read_rms, write_opencv_yaml
 
     # An intrinsic calibration file as `calibrate --sim --out` writes it (here: the truth).
     calib = tmp_path / "calib.yaml"
-    intr = Intrinsics(552.0, 568.0, 311.0, 251.0, 0.0, 0.022, -0.24)
+    intr = CameraModel(640, 480, 552.0, 568.0, 311.0, 251.0, 0.0, 0.022, -0.24)
     write_opencv_yaml(calib, intr, 640, 480, 0.05)
     proc = run_cli("calibrate", "--hand-eye", "--sim", "--poses", "10", "--seed", "2",
                    "--out", str(calib), "--json")  # fmt: skip
@@ -186,7 +186,7 @@ def test_yaml_reader_rejects_other_files(tmp_path) -> None:
 
 
 def test_calibration_yaml_round_trip_and_ros_camera_info(tmp_path) -> None:
-    from evgrasp.perception.calibration import Intrinsics
+    from evgrasp.core.camera import CameraModel
     from evgrasp.perception.calibration_io import (
         read_opencv_yaml,
         read_rms,
@@ -194,7 +194,7 @@ def test_calibration_yaml_round_trip_and_ros_camera_info(tmp_path) -> None:
         write_ros_camera_info,
     )
 
-    intr = Intrinsics(552.1, 568.2, 311.3, 251.4, 0.0, 0.021, -0.238)
+    intr = CameraModel(640, 480, 552.1, 568.2, 311.3, 251.4, 0.0, 0.021, -0.238)
     T = np.eye(4)
     T[:3, 3] = [0.01, -0.02, 0.03]
     path = write_opencv_yaml(tmp_path / "calib.yaml", intr, 640, 480, 0.045, T)

@@ -46,7 +46,8 @@ def distortion_maps(preset: SensorPreset) -> tuple[np.ndarray, np.ndarray]:
     # Iterate the inverse to convergence (OpenCV's default 5 iterations leave ~0.05 px at the
     # image corners for the EVK1's k2).
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
-    und = cv2.undistortPoints(pts, preset.K, preset.dist_coeffs, None, preset.K, criteria=criteria)
+    cam = preset.camera
+    und = cv2.undistortPoints(pts, cam.K, cam.dist, None, cam.K, criteria=criteria)
     map_xy = und.reshape(h, w, 2).astype(np.float32)
     return map_xy[..., 0].copy(), map_xy[..., 1].copy()
 

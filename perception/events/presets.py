@@ -25,8 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-import numpy as np
-
+from evgrasp.core.camera import CameraModel
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import PixelParams
 from evgrasp.perception.events.radiometry import Optics
@@ -68,14 +67,10 @@ class SensorPreset:
     scene_lux: float = THESIS_LAB_LUX
 
     @property
-    def K(self) -> np.ndarray:
-        """Camera matrix (OpenCV). Shape (3, 3)."""
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-    @property
-    def dist_coeffs(self) -> np.ndarray:
-        """OpenCV distortion vector (k1, k2, p1, p2, k3). Shape (5,)."""
-        return np.array([self.k1, self.k2, 0.0, 0.0, 0.0])
+    def camera(self) -> CameraModel:
+        """The preset's camera (intrinsics and distortion, OpenCV convention)."""
+        return CameraModel(self.width, self.height, self.fx, self.fy, self.cx, self.cy,
+                           k1=self.k1, k2=self.k2)  # fmt: skip
 
     def with_(self, **changes) -> SensorPreset:
         return replace(self, **changes)
