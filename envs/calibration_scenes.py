@@ -15,7 +15,6 @@ Lighting is the thesis lab's: a 0.7 key light along the view direction plus 0.15
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import cv2
 import mujoco
@@ -25,39 +24,24 @@ from evgrasp.assets.models import compile_spec
 from evgrasp.envs.cameras import MJ_TO_CV, camera_intrinsics
 from evgrasp.envs.errors import SceneError
 from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE, add_event_camera
+from evgrasp.perception.board_detection import Board
 
 
-@dataclass(frozen=True)
-class Board:
-    """A printed checkerboard: squares (x, y) and square size [m]; white margin of one square."""
-
-    squares: tuple[int, int] = (9, 7)
-    square_size: float = 0.075
-
-    @property
-    def size(self) -> tuple[float, float]:
-        """Printed extent (x, y) in [m], margin included."""
-        return ((self.squares[0] + 2) * self.square_size, (self.squares[1] + 2) * self.square_size)
-
-    def texture(self, px_per_square: int = 64) -> np.ndarray:
-        """Texture image, rows along -y of the board frame. (H, W, 3) uint8."""
-        nx, ny = self.squares[0] + 2, self.squares[1] + 2
-        cells = np.full((ny, nx), PAPER_WHITE)
-        for j in range(self.squares[1]):
-            for i in range(self.squares[0]):
-                if (i + j) % 2 == 0:
-                    cells[ny - 2 - j, 1 + i] = INK_BLACK
-        img = np.kron(cells, np.ones((px_per_square, px_per_square)))
-        return np.round(np.repeat(img[..., None], 3, axis=2) * 255).astype(np.uint8)
-
-    def inner_corner_origin(self) -> np.ndarray:
-        """Board-frame position of the first inner corner [m] (board frame: centre, z up)."""
-        sx, sy = self.size
-        return np.array([-sx / 2 + 2 * self.square_size, -sy / 2 + 2 * self.square_size, 0.0])
+def board_texture(board: Board, px_per_square: int = 64) -> np.ndarray:
+    """The print of ``board`` (black ink squares on white paper, one-square margin), rows
+    along -y of the board frame. Shape (H, W, 3) uint8."""
+    nx, ny = board.squares[0] + 2, board.squares[1] + 2
+    cells = np.full((ny, nx), PAPER_WHITE)
+    for j in range(board.squares[1]):
+        for i in range(board.squares[0]):
+            if (i + j) % 2 == 0:
+                cells[ny - 2 - j, 1 + i] = INK_BLACK
+    img = np.kron(cells, np.ones((px_per_square, px_per_square)))
+    return np.round(np.repeat(img[..., None], 3, axis=2) * 255).astype(np.uint8)
 
 
 def add_board_geom(spec: mujoco.MjSpec, body, board: Board, name: str = "board") -> None:
-    img = board.texture()
+    img = board_texture(board)
     tex = spec.add_texture(name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            width=img.shape[1], height=img.shape[0], nchannel=3)  # fmt: skip
     tex.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR

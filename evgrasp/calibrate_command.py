@@ -18,10 +18,7 @@ from evgrasp.calibration_job import (
     truth_intrinsics,
 )
 from evgrasp.core.files import log
-from evgrasp.envs.calibration_scenes import (
-    Board,
-)
-from evgrasp.perception.board_detection import BoardSpec
+from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import (
     detect_views,
 )
@@ -37,7 +34,7 @@ from evgrasp.perception.events import get_preset
 
 def cmd_calibrate(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
-    board = BoardSpec((args.squares_x, args.squares_y), args.square_size)
+    board = Board((args.squares_x, args.squares_y), args.square_size)
     if args.hand_eye:
         from evgrasp.calibration_hand_eye import run_hand_eye_sim
 
@@ -66,7 +63,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         if raw_dir is not None:
             raw_dir.mkdir(parents=True, exist_ok=True)
         frames, flat, truth = simulate_intrinsic_captures(
-            args.poses or 50, args.seed, args.accumulate, Board(board.squares, board.square_size),
+            args.poses or 50, args.seed, args.accumulate, board,
             raw_dir, quiet=args.quiet, flat_seconds=args.flat_seconds,
         )  # fmt: skip
         durations = [args.accumulate] * len(frames)

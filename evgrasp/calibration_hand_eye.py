@@ -22,11 +22,11 @@ from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
 from evgrasp.core.errors import UsageError
 from evgrasp.core.progress import Progress
-from evgrasp.envs.calibration_scenes import Board, _rotation, add_board_geom, board_radiance_levels
+from evgrasp.envs.calibration_scenes import _rotation, add_board_geom, board_radiance_levels
 from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
-from evgrasp.perception.board_detection import BoardSpec
+from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import (
     CameraModel,
     board_pose,
@@ -82,7 +82,7 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
     rng = np.random.default_rng(seed)
     em = EventEmulator(seed=seed)
     intr = intrinsics or truth_intrinsics(em.preset)
-    board = BoardSpec(HAND_EYE_BOARD.squares, HAND_EYE_BOARD.square_size)
+    board = HAND_EYE_BOARD
     renderer = SceneRenderer(model)
     T_world_board = np.eye(4)
     T_world_board[:3, 3] = BOARD_CENTRE

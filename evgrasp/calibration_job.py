@@ -15,14 +15,13 @@ import numpy as np
 from evgrasp.core.files import write_png
 from evgrasp.core.progress import Progress
 from evgrasp.envs.calibration_scenes import (
-    Board,
     board_radiance_levels,
     intrinsic_scene,
     place_board,
     sample_board_pose,
 )
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.perception.board_detection import MODES, BoardSpec
+from evgrasp.perception.board_detection import MODES, Board
 from evgrasp.perception.calibration import (
     CalibrationResult,
     CameraModel,
@@ -124,7 +123,7 @@ def _result_dict(res: CalibrationResult, truth: CameraModel | None) -> dict:
     return out
 
 
-def calibrate_frames(frames: list, flat: FlatField | None, board: BoardSpec,
+def calibrate_frames(frames: list, flat: FlatField | None, board: Board,
                      size: tuple[int, int], truth: CameraModel | None,
                      durations: list[float] | None = None, quiet: bool = True) -> dict:  # fmt: skip
     """Detection in all three modes, calibration on the ``extra`` detections, groups.

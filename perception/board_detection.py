@@ -36,8 +36,11 @@ MODES = ("fixed", "adaptive", "extra")
 
 
 @dataclass(frozen=True)
-class BoardSpec:
-    """Checkerboard geometry.
+class Board:
+    """A printed checkerboard: geometry for detection, calibration and rendering.
+
+    Board frame: origin at the print's centre, z up (out of the print); the print has a white
+    margin of one square around the squares.
 
     Attributes:
         squares: Squares along (x, y); inner corners are one fewer each.
@@ -46,6 +49,16 @@ class BoardSpec:
 
     squares: tuple[int, int] = (9, 7)
     square_size: float = 0.075
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """Printed extent (x, y) in [m], margin included."""
+        return ((self.squares[0] + 2) * self.square_size, (self.squares[1] + 2) * self.square_size)
+
+    def inner_corner_origin(self) -> np.ndarray:
+        """Board-frame position of the first inner corner [m]. Shape (3,)."""
+        sx, sy = self.size
+        return np.array([-sx / 2 + 2 * self.square_size, -sy / 2 + 2 * self.square_size, 0.0])
 
     @property
     def pattern(self) -> tuple[int, int]:
@@ -126,7 +139,7 @@ class BoardDetection:
         return self.corners is not None
 
 
-def detect_board(counts: np.ndarray, board: BoardSpec, mode: str = "extra") -> BoardDetection:
+def detect_board(counts: np.ndarray, board: Board, mode: str = "extra") -> BoardDetection:
     """Find the board's inner corners in an accumulated count frame, (H, W) or (2, H, W)."""
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     norm = _normalise(counts)

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from evgrasp.core.camera import CameraModel
-from evgrasp.perception.board_detection import BoardDetection, BoardSpec, detect_board
+from evgrasp.perception.board_detection import Board, BoardDetection, detect_board
 from evgrasp.perception.corner_model import fit_corners
 from evgrasp.perception.errors import PerceptionError
 
@@ -90,7 +90,7 @@ class FlatField:
         return self.bright_rate * duration, self.dark_rate * duration
 
 
-def detect_views(frames: list[np.ndarray], board: BoardSpec, mode: str = "extra",
+def detect_views(frames: list[np.ndarray], board: Board, mode: str = "extra",
                  flat: FlatField | None = None, durations: list[float] | None = None,
                  fit: bool = True,
                  on_view: Callable[[], None] | None = None) -> list[BoardDetection]:  # fmt: skip
@@ -133,7 +133,7 @@ def _calibrate(obj, img, size):
     return rms, K, D, rvecs, tvecs, errs
 
 
-def calibrate_views(detections: list[BoardDetection], board: BoardSpec, size: tuple[int, int],
+def calibrate_views(detections: list[BoardDetection], board: Board, size: tuple[int, int],
                     drop_outliers: bool = True) -> CalibrationResult:  # fmt: skip
     """Zhang calibration over the views where the board was found. ``size`` = (W, H)."""
     idx = [i for i, d in enumerate(detections) if d.found]
@@ -160,7 +160,7 @@ def calibrate_views(detections: list[BoardDetection], board: BoardSpec, size: tu
                              list(tv))  # fmt: skip
 
 
-def calibrate_groups(detections: list[BoardDetection], board: BoardSpec, size: tuple[int, int],
+def calibrate_groups(detections: list[BoardDetection], board: Board, size: tuple[int, int],
                      groups: int = 4) -> list[CalibrationResult | None]:  # fmt: skip
     """The thesis's table 2: calibrate consecutive groups of views separately."""
     bounds = np.linspace(0, len(detections), groups + 1).round().astype(int)
@@ -177,7 +177,7 @@ def calibrate_groups(detections: list[BoardDetection], board: BoardSpec, size: t
     return out
 
 
-def board_pose(detection: BoardDetection, board: BoardSpec, intr: CameraModel) -> np.ndarray:
+def board_pose(detection: BoardDetection, board: Board, intr: CameraModel) -> np.ndarray:
     """Board pose in the OpenCV camera frame by ``cv2.solvePnP``. (4, 4)."""
     if not detection.found:
         raise PerceptionError("no board in this view")

@@ -19,14 +19,13 @@ import numpy as np
 
 from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field
 from evgrasp.envs.calibration_scenes import (
-    Board,
     board_radiance_levels,
     intrinsic_scene,
     place_board,
     sample_board_pose,
 )
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.perception.board_detection import BoardSpec, detect_board
+from evgrasp.perception.board_detection import Board, detect_board
 from evgrasp.perception.corner_model import fit_corners
 from evgrasp.perception.events import EventEmulator
 
@@ -38,7 +37,7 @@ def main() -> None:
     ap.add_argument("--accumulate", type=float, default=20.0)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    board, spec = Board(), BoardSpec()
+    board = spec = Board()
     model = intrinsic_scene(board)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

@@ -7,9 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from evgrasp.envs.calibration_scenes import Board, intrinsic_scene, place_board, sample_board_pose
+from evgrasp.envs.calibration_scenes import intrinsic_scene, place_board, sample_board_pose
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.perception.board_detection import MODES, BoardSpec, detect_board, enhance
+from evgrasp.perception.board_detection import MODES, Board, detect_board, enhance
 from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events import EventEmulator
 
@@ -28,7 +28,7 @@ def capture():
     em = EventEmulator(seed=5)
     em.reset(radiance)
     counts = em.accumulate_static(radiance, 20.0)
-    spec = BoardSpec()
+    spec = Board()
     cols, rows = spec.pattern
     grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * board.square_size
     pts = np.hstack([grid, np.zeros((len(grid), 1))]) + board.inner_corner_origin()

@@ -14,8 +14,7 @@ from evgrasp.calibration_job import (
     frames_from_recordings,
     simulate_intrinsic_captures,
 )
-from evgrasp.envs.calibration_scenes import Board
-from evgrasp.perception.board_detection import BoardSpec
+from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import FlatField, detect_views
 from evgrasp.perception.calibration_io import read_opencv_yaml
 from evgrasp.perception.errors import PerceptionError
@@ -67,7 +66,7 @@ def test_hand_eye_small_adds_camera_to_flange_to_the_calibration_file(tmp_path) 
 
 def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
     board = Board()
-    spec = BoardSpec()
+    spec = Board()
     paths, flat, truth = simulate_intrinsic_captures(5, 7, 6.0, board, raw_dir=tmp_path,
                                                      quiet=True, flat_seconds=30.0)  # fmt: skip
     from_files, size, durations = frames_from_recordings(paths)
@@ -129,9 +128,9 @@ def test_flat_field_checks_its_captures() -> None:
     with pytest.raises(PerceptionError, match="durations"):
         FlatField.from_counts(dark, bright, 0.0, 20.0)
     with pytest.raises(PerceptionError, match="accumulation time"):
-        detect_views([dark], BoardSpec(), "extra", flat)
+        detect_views([dark], Board(), "extra", flat)
     with pytest.raises(PerceptionError, match="flat field is 64x48"):
-        detect_views([np.zeros((480, 640))], BoardSpec(), "extra", flat, [20.0])
+        detect_views([np.zeros((480, 640))], Board(), "extra", flat, [20.0])
 
 
 def test_bad_recordings_are_clear_errors(tmp_path) -> None:
