@@ -9,13 +9,13 @@ the arm stopped and nothing more sent. Nothing raises out of :meth:`GraspPolicy.
 
 from __future__ import annotations
 
-import math
 import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError, RobotFault
+from evgrasp.controllers.grasp_script import grasp_steps
 from evgrasp.controllers.ik_controller import IKController, cartesian_path
 from evgrasp.controllers.interfaces import (
     WORKSPACE_MAX,
@@ -88,12 +88,6 @@ class _MotionTracker:
             return out
 
         return call
-
-
-def top_down(yaw: float) -> np.ndarray:
-    """TCP rotation: tool z down, fingers closing along (cos yaw, sin yaw, 0)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
 
 
 class GraspPolicy:
@@ -197,27 +191,21 @@ class GraspPolicy:
         return None
 
     def _grasp(self, cube: CubeEstimate) -> None:
-        R = top_down(cube.yaw)
-        T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = cube.position + [0, 0, self.c.pregrasp_height]
-        self.phase = "pregrasp"
-        self.robot.gripper(0)
-        self._move_tcp(T, self.c.speed)
-        self.phase = "descend"
-        T[:3, 3] = cube.position
-        self._move_tcp(T, self.c.slow_speed)
-        self.phase = "close"
-        self.robot.gripper(self.c.close_command)
-        if not self.robot.gripper_holding():
-            raise ControllerError("gripper closed on nothing")
-        self.phase = "lift"
-        T[:3, 3] = cube.position + [0, 0, self.c.lift_height]
-        self._move_tcp(T, self.c.slow_speed)
-        self.phase = "verify"
-        self.robot.hold(self.c.verify_hold_s)
-        if not self.robot.gripper_holding():
-            raise ControllerError("cube lost during lift")
+        c = self.c
+        for step in grasp_steps(cube, c.pregrasp_height, c.lift_height, c.speed, c.slow_speed):
+            self.phase = step.phase
+            if step.kind == "open":
+                self.robot.gripper(0)
+            elif step.kind == "move":
+                self._move_tcp(step.T, step.speed)
+            elif step.kind == "close":
+                self.robot.gripper(c.close_command)
+                if not self.robot.gripper_holding():
+                    raise ControllerError("gripper closed on nothing")
+            else:
+                self.robot.hold(c.verify_hold_s)
+                if not self.robot.gripper_holding():
+                    raise ControllerError("cube lost during lift")
 
     def run(self) -> PolicyResult:
         """One episode. Returns a :class:`PolicyResult`; never raises (an unexpected error

@@ -16,7 +16,8 @@ import mink
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
-from evgrasp.controllers.grasp_policy import PolicyConfig, top_down
+from evgrasp.controllers.grasp_policy import PolicyConfig
+from evgrasp.controllers.grasp_script import grasp_steps
 from evgrasp.controllers.ik_controller import cartesian_path
 from evgrasp.core.transforms import pose_from_quat
 from evgrasp.envs.observation import FALLBACK_OFFSET
@@ -87,21 +88,17 @@ class ScriptedEnvPolicy:
         if self.cube is None:
             self.phase = "detect"
             return
-        T = np.eye(4)
-        T[:3, :3] = top_down(self.cube.yaw)
-        T[:3, 3] = self.cube.position + [0, 0, self.c.pregrasp_height]
-        self.phase = "pregrasp"
-        yield from self._move(T, self.c.speed)
-        self.phase = "descend"
-        T[:3, 3] = self.cube.position
-        yield from self._move(T, self.c.slow_speed)
-        self.phase = "close"
-        self._gripper = CLOSED
-        yield from self._hold(0.6)
-        self.phase = "lift"
-        T[:3, 3] = self.cube.position + [0, 0, self.c.lift_height]
-        yield from self._move(T, self.c.slow_speed)
-        self.phase = "verify"
+        c = self.c
+        for step in grasp_steps(self.cube, c.pregrasp_height, c.lift_height, c.speed, c.slow_speed):
+            self.phase = step.phase
+            if step.kind == "open":
+                self._gripper = OPEN
+            elif step.kind == "move":
+                yield from self._move(step.T, step.speed)
+            elif step.kind == "close":
+                self._gripper = CLOSED
+                yield from self._hold(0.6)  # the fingers close over these steps
+            # "verify": the environment's is_success judges the hold.
 
     def _hold(self, seconds: float) -> Iterator[np.ndarray]:
         for _ in range(math.ceil(seconds / self.dt - 1e-9)):
