@@ -295,3 +295,13 @@ def test_zip_damage_inside_npz_is_a_clear_error(tmp_path, rng) -> None:
     p.write_bytes(bytes(raw))
     with pytest.raises(EventError):
         read_events(p)
+
+
+@pytest.mark.parametrize(("fmt", "ext"), [("evt2", ".raw"), ("evt3", ".raw"), ("dat", ".dat")])
+def test_long_gap_at_a_chunk_boundary_reads_back_without_warning(tmp_path, rng, fmt, ext):
+    a = events(500, rng, t0=1_000_000, span=1_000_000)
+    b = events(500, rng, t0=20_000_000, span=1_000_000)  # 18 s later: longer than any step
+    p = write_events(tmp_path / f"gap{ext}", iter([a, b]), 640, 480, format=fmt)
+    back, info, warned = read_quiet(p)
+    assert np.array_equal(back, np.concatenate([a, b])), fmt
+    assert info.time_jumps == 0 and not warned

@@ -14,7 +14,7 @@ import numpy as np
 
 from evgrasp.perception.events import accel
 from evgrasp.perception.events.errors import EventError
-from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, unwrap
+from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, time_words, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
 
 CD_OFF, CD_ON, TIME_HIGH, EXT_TRIGGER, OTHERS, CONTINUED = 0x0, 0x1, 0x8, 0xA, 0xE, 0xF
@@ -118,31 +118,22 @@ _KNOWN_LUT = np.zeros(16, dtype=bool)
 _KNOWN_LUT[list(KNOWN_TYPES)] = True
 
 
-def encode(events: np.ndarray) -> np.ndarray:
+def encode(events: np.ndarray, prev_high: int | None = None) -> np.ndarray:
     """EVT 2.0 words for sorted events: a TIME_HIGH word wherever t >> 6 changes (several, at
-    most :data:`~.time_jumps.MAX_STEP_US` apart, across a longer gap, as a sensor emits them)."""
+    most :data:`~.time_jumps.MAX_STEP_US` apart, across a longer gap, as a sensor emits them).
+
+    ``prev_high`` is ``t >> 6`` of the last event already written (None at the file's
+    start), so that a stream can be encoded in chunks.
+    """
     t = events["t"].astype(np.int64)
     if t.size and (t[0] < 0 or np.any(np.diff(t) < 0)):
         raise EventError("EVT2 writer needs events sorted by t with t >= 0")
     n = t.size
     high = t >> 6
-    prev = np.concatenate(([0], high[:-1]))
-    dh = high - prev
-    max_step = MAX_STEP_US >> 6
-    n_high = np.where(dh > 0, -(-dh // max_step), 0)
-    if n:
-        n_high[0] = 1  # the stream's first TIME_HIGH sets the time, whatever its value
+    n_high, ev_of, k, value = time_words(high, prev_high, MAX_STEP_US >> 6)
     ends = np.cumsum(n_high + 1)
     out = np.empty(int(ends[-1]) if n else 0, dtype=np.uint32)
     start = ends - n_high - 1
-    ev_of = np.repeat(np.arange(n), n_high)
-    k = np.arange(ev_of.size) - np.repeat(np.cumsum(n_high) - n_high, n_high)
-    steps = n_high[ev_of]
-    value = np.where(
-        k == steps - 1,
-        high[ev_of],
-        prev[ev_of] + (k + 1) * (high[ev_of] - prev[ev_of]) // np.maximum(steps, 1),
-    )
     out[start[ev_of] + k] = (np.uint32(TIME_HIGH) << 28) | (value & 0x0FFFFFFF).astype(np.uint32)
     kind = events["p"].astype(np.uint32) & 1
     out[start + n_high] = (

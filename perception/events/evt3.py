@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
-from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, unwrap
+from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, time_words, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
 
 ADDR_Y, ADDR_X, VECT_BASE_X, VECT_12, VECT_8 = 0x0, 0x2, 0x3, 0x4, 0x5
@@ -132,26 +132,16 @@ def encode(events: np.ndarray, prev_high: int = 0) -> np.ndarray:
     first = np.zeros(n, dtype=bool)
     if n:
         first[0] = True
-    # TIME_HIGH words. The decoder takes only small steps as plausible (a longer gap is
-    # filled with intermediate TIME_HIGH words, as a sensor would emit them).
-    prev_high = np.concatenate(([prev_high], high[:-1]))
-    dh = high - prev_high
-    n_high = np.where(first | (dh > 0), np.maximum(1, -(-dh // (MAX_STEP_US >> 12))), 0)
+    # TIME_HIGH words: the decoder takes only small steps as plausible, so a longer gap is
+    # filled with intermediate words, as a sensor would emit them.
+    n_high, hi_ev, k, value = time_words(high, prev_high, MAX_STEP_US >> 12, force_first=True)
+    dh = high - np.concatenate(([prev_high], high[:-1]))
     new_low = first | (dh > 0) | (np.diff(low, prepend=low[:1] if n else low) != 0)
     new_y = first | (np.diff(y, prepend=y[:1] if n else y) != 0)
     per_event = n_high + new_low + new_y + 1
     ends = np.cumsum(per_event)
     out = np.empty(int(ends[-1]) if n else 0, dtype=np.uint16)
     start = ends - per_event
-    # TIME_HIGH words (possibly several per event, the last one the event's own high).
-    hi_ev = np.repeat(np.arange(n), n_high)
-    k = np.arange(hi_ev.size) - np.repeat(np.cumsum(n_high) - n_high, n_high)
-    steps = n_high[hi_ev]
-    value = np.where(
-        k == steps - 1,
-        high[hi_ev],
-        prev_high[hi_ev] + (k + 1) * (high[hi_ev] - prev_high[hi_ev]) // steps,
-    )
     out[start[hi_ev] + k] = (TIME_HIGH << 12) | (value & 0xFFF)
     pos = start + n_high
     out[pos[new_low]] = (TIME_LOW << 12) | low[new_low]

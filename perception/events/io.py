@@ -348,17 +348,17 @@ def write_events(
         f.write(_raw_header(fmt, width, height, header).encode("ascii"))
         if fmt == "dat":
             f.write(bytes([dat.EVENT_TYPE_CD, 8]))
-        prev_high = 0
+        last_t: int | None = None  # time of the last event written (chunks continue it)
         for ev in checked():
             if fmt == "evt2":
                 if int(ev["t"][-1]) >= 1 << 34:
                     raise EventError("EVT2 times are limited to 2^34 us (4.8 h)")
-                f.write(evt2.encode(ev).tobytes())
+                f.write(evt2.encode(ev, None if last_t is None else last_t >> 6).tobytes())
             elif fmt == "evt3":
-                f.write(evt3.encode(ev, prev_high).tobytes())
-                prev_high = int(ev["t"][-1]) >> 12
+                f.write(evt3.encode(ev, 0 if last_t is None else last_t >> 12).tobytes())
             else:
                 f.write(dat.encode(ev).tobytes())
+            last_t = int(ev["t"][-1])
     return p
 
 

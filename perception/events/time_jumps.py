@@ -69,3 +69,38 @@ def unwrap(
         bad[0] = False
     idx = np.flatnonzero(bad)
     return full, idx, steps[idx]
+
+
+def time_words(
+    high: np.ndarray, prev: int | None, max_step: int, force_first: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The time words a writer puts before each event so that no step exceeds ``max_step``.
+
+    Args:
+        high: The events' time-word values (unwrapped counter, sorted), int64, shape (N,).
+        prev: The value already written (None at a stream's start: the first word sets the
+            time, whatever its value).
+        max_step: Largest step between consecutive time words, in counter units.
+        force_first: Give the first event a word even when its value did not change.
+
+    Returns:
+        (words per event (N,), owning event of each word, its index within the owner's words,
+        its value): the owner's last word carries the owner's own value; those before it
+        step evenly from the previous value.
+    """
+    n = high.size
+    start = high[0] if (prev is None and n) else (prev or 0)
+    before = np.concatenate(([start], high[:-1])) if n else high
+    dh = high - before
+    n_words = np.where(dh > 0, -(-dh // max_step), 0)
+    if n and (prev is None or force_first):
+        n_words[0] = max(1, int(n_words[0]))
+    owner = np.repeat(np.arange(n), n_words)
+    k = np.arange(owner.size) - np.repeat(np.cumsum(n_words) - n_words, n_words)
+    steps = n_words[owner]
+    value = np.where(
+        k == steps - 1,
+        high[owner],
+        before[owner] + (k + 1) * (high[owner] - before[owner]) // np.maximum(steps, 1),
+    )
+    return n_words, owner, k, value
