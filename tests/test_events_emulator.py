@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from evgrasp.core.camera import CameraModel
 from evgrasp.perception.events import (
     EventEmulator,
     EventError,
@@ -24,7 +25,7 @@ from evgrasp.perception.events.pixel import (
 from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.events.radiometry import Optics, band_weights
 
-SMALL = SensorPreset(name="small", width=64, height=32, fx=50, fy=50, cx=31.5, cy=15.5)
+SMALL = SensorPreset(name="small", camera=CameraModel(64, 32, fx=50, fy=50, cx=31.5, cy=15.5))
 
 
 def uniform_sensor_lux(preset, sensor_lux: float) -> float:
@@ -220,7 +221,6 @@ def test_bad_constructor_arguments() -> None:
 
 
 def test_supersampled_image_is_integrated_over_pixel_area() -> None:
-    from dataclasses import replace
 
     # Without distortion: a step edge at a quarter pixel, rendered 4x, gives each pixel its
     # exact area fraction.
@@ -234,7 +234,7 @@ def test_supersampled_image_is_integrated_over_pixel_area() -> None:
     assert np.allclose(frac[:20], 1.0, atol=1e-5) and np.allclose(frac[21:], 0.0, atol=1e-5)
     assert frac[20] == pytest.approx(0.25, abs=1e-5)
     # With distortion: uniform stays uniform, and the sensor keeps its resolution.
-    dist = EventEmulator(replace(SMALL, k1=0.05, k2=-0.2), seed=0)
+    dist = EventEmulator(SMALL.with_(k1=0.05, k2=-0.2), seed=0)
     flat = dist.photocurrent(np.full((64, 128, 3), 0.5, np.float32))
     assert flat.shape == (32, 64)
     assert np.allclose(flat, dist.photocurrent(np.full((32, 64, 3), 0.5, np.float32)), rtol=1e-5)

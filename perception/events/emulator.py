@@ -123,7 +123,7 @@ class EventEmulator:
         return self.preset.height, self.preset.width
 
     def _distorted(self) -> bool:
-        return self.preset.k1 != 0 or self.preset.k2 != 0
+        return self.preset.camera.k1 != 0 or self.preset.camera.k2 != 0
 
     # ----------------------------------------------------------------------------- inputs
     def photocurrent(self, image: np.ndarray) -> np.ndarray:

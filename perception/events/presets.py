@@ -23,7 +23,7 @@ the illuminance for which a white surface renders as 1.0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 from evgrasp.core.camera import CameraModel
 from evgrasp.perception.events.errors import EventError
@@ -36,68 +36,53 @@ THESIS_LAB_LUX = 150.0
 
 @dataclass(frozen=True)
 class SensorPreset:
-    """A camera: geometry, lens, distortion and pixel model.
+    """An event camera: its optics (a :class:`~evgrasp.core.camera.CameraModel`: geometry,
+    intrinsics, distortion), lens radiometry and pixel model.
 
     Attributes:
         name: Preset name.
-        width: Image width in [px].
-        height: Image height in [px].
-        fx: Focal length x in [px].
-        fy: Focal length y in [px].
-        cx: Principal point x in [px] (OpenCV convention).
-        cy: Principal point y in [px].
-        k1: Radial distortion k1 (OpenCV model).
-        k2: Radial distortion k2.
+        camera: Image size, intrinsics and radial distortion (OpenCV convention).
         optics: Lens and pixel radiometry.
         pixel: Pixel model parameters.
         scene_lux: Default scene illuminance in [lux].
     """
 
     name: str
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    k1: float = 0.0
-    k2: float = 0.0
+    camera: CameraModel
     optics: Optics = field(default_factory=Optics)
     pixel: PixelParams = field(default_factory=PixelParams)
     scene_lux: float = THESIS_LAB_LUX
 
     @property
-    def camera(self) -> CameraModel:
-        """The preset's camera (intrinsics and distortion, OpenCV convention)."""
-        return CameraModel(self.width, self.height, self.fx, self.fy, self.cx, self.cy,
-                           k1=self.k1, k2=self.k2)  # fmt: skip
+    def width(self) -> int:
+        """Image width in [px]."""
+        return self.camera.width
+
+    @property
+    def height(self) -> int:
+        """Image height in [px]."""
+        return self.camera.height
 
     def with_(self, **changes) -> SensorPreset:
+        """A copy with fields changed; camera fields (``width``, ``fx``, ``k1``, ...) go to
+        the camera model."""
+        camera_keys = {f.name for f in fields(CameraModel)} & set(changes)
+        if camera_keys:
+            cam = replace(self.camera, **{k: changes.pop(k) for k in camera_keys})
+            changes["camera"] = cam
         return replace(self, **changes)
 
 
 EVK1_VGA = SensorPreset(
     name="evk1-vga",
-    width=640,
-    height=480,
-    fx=552.0,
-    fy=568.0,
-    cx=311.0,
-    cy=251.0,
-    k1=0.022,
-    k2=-0.24,
+    camera=CameraModel(640, 480, fx=552.0, fy=568.0, cx=311.0, cy=251.0, k1=0.022, k2=-0.24),
     optics=Optics(pixel_pitch=15e-6, fill_factor=0.25, quantum_efficiency=0.3),
     pixel=PixelParams(),
 )
 
 PROPHESEE_HD = SensorPreset(
     name="prophesee-hd",
-    width=1280,
-    height=720,
-    fx=1030.0,
-    fy=1030.0,
-    cx=639.5,
-    cy=359.5,
+    camera=CameraModel(1280, 720, fx=1030.0, fy=1030.0, cx=639.5, cy=359.5),
     optics=Optics(pixel_pitch=4.86e-6, fill_factor=0.77, quantum_efficiency=0.6),
     pixel=PixelParams(
         theta_on=0.25,
