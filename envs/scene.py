@@ -211,3 +211,9 @@ def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -
     model.light_dir[key] = d / np.linalg.norm(d)
     model.light_diffuse[fill] = [o.fill_intensity] * 3
     mujoco.mj_forward(model, data)
+
+
+def cube_yaw(data: mujoco.MjData) -> float:
+    """The cube's true yaw about world z, modulo its 90 deg symmetry, in [rad] [0, pi/2)."""
+    R = data.body("cube").xmat.reshape(3, 3)
+    return math.atan2(R[1, 0], R[0, 0]) % (math.pi / 2)

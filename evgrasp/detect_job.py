@@ -15,8 +15,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import mujoco
 import numpy as np
 
 from evgrasp.core.errors import UsageError
@@ -32,11 +30,12 @@ from evgrasp.envs.scene import (
     SPONGE_SIZE,
     SceneOptions,
 )
+from evgrasp.envs.scene import cube_yaw as true_yaw
 from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
+from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
-from evgrasp.perception.events.accumulate import count_image
 
 DEFAULT_WINDOW_S = 2.0
 """Default accumulation window [s]: the accumulation experiment's contrast peaks at 1-2 s; 2 s
@@ -66,26 +65,6 @@ def detect_and_localise(obs: Observation, model, cube_size: float, camera: Camer
 def yaw_error_deg(a: float, b: float) -> float:
     d = (a - b) % (math.pi / 2)
     return math.degrees(min(d, math.pi / 2 - d))
-
-
-def true_yaw(data: mujoco.MjData) -> float:
-    R = data.body("cube").xmat.reshape(3, 3)
-    return math.atan2(R[1, 0], R[0, 0]) % (math.pi / 2)
-
-
-def annotate(counts: np.ndarray, det: CubeDetection, text: str = "") -> np.ndarray:
-    """Accumulated frame with the detected outline and axes drawn. (H, W, 3) uint8."""
-    img = cv2.cvtColor(count_image(counts), cv2.COLOR_GRAY2RGB)
-    if det.found:
-        cv2.polylines(img, [np.round(det.corners_px).astype(np.int32)], True, (255, 0, 0), 2)
-        cx, cy = det.centroid_px
-        a = math.radians(det.angle_deg or 0.0)
-        for ang, col in ((a, (255, 0, 0)), (a + math.pi / 2, (0, 160, 0))):
-            p2 = (int(cx + 30 * math.cos(ang)), int(cy + 30 * math.sin(ang)))
-            cv2.arrowedLine(img, (int(cx), int(cy)), p2, col, 2)
-    label = text or ("cube" if det.found else f"not found: {det.reason}")
-    cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (200, 0, 0), 2)
-    return img
 
 
 def _stats(values: list[float]) -> dict:

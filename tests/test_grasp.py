@@ -10,7 +10,7 @@ import pytest
 from test_cli import run_cli
 
 from evgrasp.controllers.ik_controller import IKController, cartesian_path, wrap_to_pi
-from evgrasp.demo import OraclePerception, run_episode
+from evgrasp.envs.episode import OraclePerception, run_episode
 from evgrasp.envs.scene import HOME_Q
 from evgrasp.perception.cube_detection import CubeDetection, CubePose
 

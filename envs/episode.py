@@ -1,0 +1,163 @@
+"""One simulated grasp episode: a randomized scene, the scripted policy with perception (or
+the oracle), collision counting and optional video frames."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import mujoco
+import numpy as np
+
+from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
+from evgrasp.controllers.ik_controller import IKController
+from evgrasp.envs.cameras import mounted_camera
+from evgrasp.envs.observation import observation_poses
+from evgrasp.envs.randomization import sample_scene
+from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.envs.scene import (
+    HOME_Q,
+    SPONGE_SIZE,
+    SceneOptions,
+    cube_lift,
+    cube_yaw,
+)
+from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
+from evgrasp.envs.world import SimScene
+from evgrasp.perception.cube_detection import CubePose
+from evgrasp.perception.cube_perception import CubePerception
+from evgrasp.perception.detection_image import annotate
+from evgrasp.perception.events import EventEmulator
+
+
+class OraclePerception:
+    """The true cube pose (``--oracle``)."""
+
+    def __init__(self, data: mujoco.MjData) -> None:
+        self.data = data
+
+    def locate(self, counts, window_s, depth, T_base_flange):
+        from evgrasp.perception.cube_detection import CubeDetection
+
+        pos = self.data.body("cube").xpos.copy()
+        return CubeDetection(True, "oracle"), CubePose(pos, cube_yaw(self.data), 1.0)
+
+
+class Recorder:
+    """External view with the latest event frame as an inset, every ``every`` physics steps."""
+
+    def __init__(self, model: mujoco.MjModel, every: int = 20) -> None:
+        self.r = mujoco.Renderer(model, 480, 640)
+        self.cam = mujoco.MjvCamera()
+        self.cam.lookat[:] = [0.0, 0.45, 0.15]
+        self.cam.distance, self.cam.azimuth, self.cam.elevation = 1.3, 140.0, -25.0
+        self.every, self.n, self.frames = every, 0, []
+        self.inset: np.ndarray | None = None
+
+    def __call__(self, model, data) -> None:
+        self.n += 1
+        if self.n % self.every:
+            return
+        self.r.update_scene(data, self.cam)
+        img = self.r.render().copy()
+        if self.inset is not None:
+            small = cv2.resize(self.inset, (213, 160))
+            img[8 : 8 + 160, 640 - 221 : 640 - 8] = small
+        self.frames.append(img)
+
+    def close(self) -> None:
+        self.r.close()
+
+
+def _collision_counter(model: mujoco.MjModel):
+    """Counts physics steps with a robot geom (pads excepted) touching the table or sponge."""
+    env = np.zeros(model.ngeom, bool)
+    env[[model.geom("table_top").id, model.geom("sponge").id]] = True
+    root = model.body_rootid[model.body("base").id]
+    robot = model.body_rootid[model.geom_bodyid] == root
+    robot[[model.geom(n).id for n in ("left_pad", "right_pad")]] = False
+    state = {"count": 0}
+
+    def check(m, d) -> None:
+        if d.ncon == 0:
+            return
+        g = d.contact.geom[: d.ncon]
+        hit = (env[g[:, 0]] & robot[g[:, 1]]) | (env[g[:, 1]] & robot[g[:, 0]])
+        if hit.any():
+            state["count"] += 1
+
+    return check, state
+
+
+class World:
+    """One compiled scene and its renderers, reused across episodes (randomized in place)."""
+
+    def __init__(self, options: SceneOptions | None = None) -> None:
+        self.scene = SimScene.build(options)
+        self.model = self.scene.model
+        self.renderer = SceneRenderer(self.model)
+        self.observe: list[np.ndarray] | None = None
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
+                record: bool = False, options: SceneOptions | None = None,
+                perception_factory=None, world: World | None = None) -> dict:  # fmt: skip
+    """One randomized episode; ``perception_factory(model, data, options)`` may replace the
+    perception (tests inject failures this way). With a ``world`` the scene is randomized in
+    place instead of being rebuilt."""
+
+    rng = np.random.default_rng(seed)
+    opts = options or sample_scene(rng, SceneOptions())
+    own = world is None
+    world = world or World(opts)
+    model, data = world.model, world.scene.data
+    if not own:
+        world.scene.apply(opts)
+    check, collisions = _collision_counter(model)
+    recorder = Recorder(model) if record else None
+
+    def on_step(m, d):
+        check(m, d)
+        if recorder is not None:
+            recorder(m, d)
+
+    robot = MujocoRobot(model, data, on_step=on_step)
+    renderer = world.renderer
+    em = EventEmulator(seed=int(rng.integers(2**31)))
+    events = MujocoEventSource(robot, em, renderer)
+    depth = MujocoDepthSource(robot, renderer, rng)
+    ev_cam = mounted_camera(model, "event_camera", em.preset.camera)
+    dp_cam = mounted_camera(model, "depth_camera")
+    if perception_factory is not None:
+        perception = perception_factory(model, data, opts)
+    elif oracle:
+        perception = OraclePerception(data)
+    else:
+        perception = CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
+    if world.observe is None:
+        world.observe = observation_poses(model)
+    observe = world.observe
+    policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
+                         PolicyConfig(window_s=window))  # fmt: skip
+    t0_wall, t0_sim = time.perf_counter(), data.time
+    result = policy.run()
+    wall, sim = time.perf_counter() - t0_wall, data.time - t0_sim
+    lifted = cube_lift(model, data) if opts.include_cube else -opts.cube_size
+    success = bool(result.success and lifted >= 0.1)
+    out = {"seed": seed, "success": success, "phase": result.phase, "reason": result.reason or
+           ("" if success else f"cube only {lifted * 1e3:.0f} mm above the sponge"),
+           "sim_seconds": sim, "wall_seconds": wall, "collisions": collisions["count"],
+           "tracking_rms_mm": result.tracking_rms_mm,
+           "max_joint_step_rad": result.max_joint_step_rad,
+           "attempts": result.attempts, "final_q": robot.joint_positions().tolist()}  # fmt: skip
+    if recorder is not None:
+        if getattr(policy, "last_counts", None) is not None:
+            recorder.inset = annotate(policy.last_counts, policy.last_detection)
+        out["_frames"] = recorder.frames
+        recorder.close()
+    if own:
+        world.close()
+    return out
