@@ -27,10 +27,10 @@ import signal
 import socket
 import sys
 import time
-from dataclasses import dataclass
 from typing import ClassVar
 
 from evgrasp.controllers.errors import ControllerError, RobotFault
+from evgrasp.controllers.ur_rtde_config import UrRtdeConfig
 
 PROTECTIVE_STOP_BIT = 2
 EMERGENCY_STOP_BITS = (5, 6, 7)  # system / robot / (any) emergency stop
@@ -38,47 +38,23 @@ FAULT_BITS = (8, 9, 10)  # violation, fault, stopped due to safety
 DASHBOARD_PORT = 29999
 
 
-@dataclass(frozen=True)
-class LinkSettings:
-    """What the link process needs. Rates in [Hz], times in [s].
-
-    Attributes:
-        host: Robot (or emulator) address.
-        frequency: RTDE rate.
-        execute: Open the control interface (upload the control script); False = read only.
-        watchdog_hz: Controller watchdog rate (0 = off).
-        stall_timeout_s: Fault when the RTDE timestamp has not advanced for this long.
-        heartbeat_timeout_s: Kick the watchdog only while the parent called within this time.
-        servo_lookahead: servoJ lookahead time.
-        servo_gain: servoJ proportional gain.
-    """
-
-    host: str
-    frequency: float
-    execute: bool
-    watchdog_hz: float
-    stall_timeout_s: float
-    heartbeat_timeout_s: float
-    servo_lookahead: float
-    servo_gain: float
-
-
 # ------------------------------------------------------------------------- link process side
 class _Link:
     """The vendor objects and the fault latch, inside the link process."""
 
-    def __init__(self, conn, s: LinkSettings, recv, ctrl) -> None:
+    def __init__(self, conn, s: UrRtdeConfig, recv, ctrl) -> None:
         self.conn, self.s, self.recv, self.ctrl = conn, s, recv, ctrl
         self.fault: str | None = None
         self.lost = False
         self._stop_due = False
         now = time.monotonic()
         self.last_ts, self.last_ts_change = recv.getTimestamp(), now
-        self.last_request = self.last_sent = now
+        self.last_request = self.last_sent = self.last_health = now
         self.period = 1.0 / s.frequency
 
     def health(self) -> tuple[str | None, bool]:
         """(problem or None, link lost)."""
+        self.last_health = time.monotonic()
         try:
             if not self.recv.isConnected() or (
                 self.ctrl is not None and not self.ctrl.isConnected()
@@ -194,12 +170,14 @@ class _Link:
         parent stops the kicks, and the controller the arm)."""
         if self.fault is not None:
             return
-        problem, lost = self.health()  # never send over a lost link
-        if problem is not None:
-            self.latch(problem, lost)
-            self.notify()
-            self.stop_if_due()
-            return
+        # A request has just checked health (each servo cycle does): no second check then.
+        if time.monotonic() - self.last_health >= self.IDLE_POLL_S:
+            problem, lost = self.health()  # never send over a lost link
+            if problem is not None:
+                self.latch(problem, lost)
+                self.notify()
+                self.stop_if_due()
+                return
         if self.ctrl is None or self.s.watchdog_hz <= 0:
             return
         now = time.monotonic()
@@ -260,14 +238,14 @@ class _Latched(Exception):
     """Internal: a vendor call failed and the fault is latched."""
 
 
-def serve(conn, s: LinkSettings) -> None:
+def serve(conn, s: UrRtdeConfig, execute: bool) -> None:
     """Entry point of the link process: connect, lock, serve, exit without vendor destructors."""
     code = 0
     # ur_rtde prints progress to stdout; the parent's stdout carries results (JSON) only.
     sys.stdout.flush()
     os.dup2(2, 1)
     try:
-        _connect_and_serve(conn, s)
+        _connect_and_serve(conn, s, execute)
     except BaseException as exc:  # report, never hang the parent
         with contextlib.suppress(Exception):
             conn.send(("error", f"robot link failed: {type(exc).__name__}: {exc}"))
@@ -277,7 +255,7 @@ def serve(conn, s: LinkSettings) -> None:
     os._exit(code)
 
 
-def _connect_and_serve(conn, s: LinkSettings) -> None:
+def _connect_and_serve(conn, s: UrRtdeConfig, execute: bool) -> None:
     from evgrasp.controllers.connection_lock import forbid_new_connections
 
     try:
@@ -292,7 +270,7 @@ def _connect_and_serve(conn, s: LinkSettings) -> None:
         conn.send(("error", f"cannot connect to the robot at {s.host}: {exc}"))
         return
     ctrl = None
-    if s.execute:
+    if execute:
         try:
             ctrl = rtde_control.RTDEControlInterface(s.host, s.frequency)
             if s.watchdog_hz > 0:
@@ -335,7 +313,8 @@ class UrLink:
     """Parent side of the robot link. Raises :class:`RobotFault` on every call once faulted.
 
     Args:
-        settings: What the link process connects to and how.
+        settings: The ``[robot]`` settings (host, rates, timeouts, servo parameters).
+        execute: Open the control interface (upload the control script); False = read only.
         connect_timeout_s: How long connecting may take [s].
     """
 
@@ -348,14 +327,16 @@ class UrLink:
     }
     """How long each request may take before the link counts as hung [s]."""
 
-    def __init__(self, settings: LinkSettings, connect_timeout_s: float = 30.0) -> None:
+    def __init__(
+        self, settings: UrRtdeConfig, execute: bool, connect_timeout_s: float = 30.0
+    ) -> None:
         self.settings = settings
         self.fault: str | None = None
         self.link_lost = False
         self.dashboard_reply: str | None = None
         ctx = multiprocessing.get_context("spawn")  # never fork a process that renders
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=serve, args=(child, settings), daemon=True)
+        self._proc = ctx.Process(target=serve, args=(child, settings, execute), daemon=True)
         self._proc.name = "evgrasp-ur-link"
         self._proc.start()
         child.close()

@@ -28,7 +28,7 @@ from evgrasp.assets.arm import ARM_JOINTS, arm_qpos_indices
 from evgrasp.assets.models import arm_model
 from evgrasp.controllers.errors import ControllerError, RobotFault
 from evgrasp.controllers.ik_controller import wrap_to_pi
-from evgrasp.controllers.ur_link import LinkSettings, UrLink
+from evgrasp.controllers.ur_link import UrLink
 from evgrasp.controllers.ur_rtde_config import UrRtdeConfig
 from evgrasp.core.transforms import site_pose_world
 
@@ -101,18 +101,8 @@ class UrRtdeRobot:
         if execute and not config.armed:
             self.close()
             raise ControllerError("robot.armed is false in the configuration: not moving")
-        settings = LinkSettings(
-            host=config.host,
-            frequency=config.frequency,
-            execute=execute,
-            watchdog_hz=config.watchdog_hz,
-            stall_timeout_s=config.stall_timeout_s,
-            heartbeat_timeout_s=config.heartbeat_timeout_s,
-            servo_lookahead=config.servo_lookahead,
-            servo_gain=config.servo_gain,
-        )
         try:
-            self._link = UrLink(settings)
+            self._link = UrLink(config, execute)
         except ControllerError:
             self.close()
             raise
