@@ -51,9 +51,7 @@ class Evt2Decoder:
             )
         for key, j in zip(KNOWN_TYPES, (0, 1, 2, 3, 4, 5), strict=True):
             self.counts[key] += int(stats[j])
-        if stats[10]:
-            self.jumps.add(np.array([stats[11]]), np.array([stats[12] << 6]), self.words)
-            self.jumps.count += int(stats[10]) - 1
+        self.jumps.merge(int(stats[10]), self.words + int(stats[11]), int(stats[12]) << 6)
         self.time_high, self.seen_high = th, seen
         self.max_x, self.max_y = int(stats[6]), int(stats[7])
         self.sorted = stats[8] == 0
@@ -177,9 +175,6 @@ def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray
     decoder.words = other.words
     for t in KNOWN_TYPES:
         decoder.counts[t] += other.counts[t]
-    if other.jumps.count:
-        if decoder.jumps.first_index < 0:
-            decoder.jumps.first_index = other.jumps.first_index
-            decoder.jumps.first_step_us = other.jumps.first_step_us
-        decoder.jumps.count += other.jumps.count
+    j = other.jumps
+    decoder.jumps.merge(j.count, j.first_index, j.first_step_us)
     return np.concatenate([a, b])

@@ -39,6 +39,15 @@ class JumpLog:
             self.first_step_us = int(steps_us[0])
         self.count += int(indices.size)
 
+    def merge(self, count: int, first_index: int, first_step_us: int) -> None:
+        """Add ``count`` jumps found elsewhere (a compiled kernel, a second half-block) whose
+        first is at ``first_index`` (absolute) with step ``first_step_us``."""
+        if count <= 0:
+            return
+        if self.first_index < 0:
+            self.first_index, self.first_step_us = int(first_index), int(first_step_us)
+        self.count += int(count)
+
 
 def unwrap(
     values: np.ndarray, prev: int, seen: bool, period: int, max_step: int
