@@ -24,6 +24,9 @@ class SimScene:
     options: SceneOptions
     model: mujoco.MjModel
     data: mujoco.MjData
+    base: SceneOptions | None = None
+    """What :meth:`randomize` samples around: the options the scene was built with (not the
+    last applied ones, so one episode's explicit options do not leak into the next)."""
 
     @classmethod
     def build(cls, options: SceneOptions | None = None) -> SimScene:
@@ -33,7 +36,7 @@ class SimScene:
         model = build_scene(options)
         data = mujoco.MjData(model)
         reset_home(model, data)
-        return cls(options, model, data)
+        return cls(options, model, data, options)
 
     @classmethod
     def random(
@@ -55,7 +58,8 @@ class SimScene:
     def randomize(
         self, rng: np.random.Generator, ranges: RandomizationRanges | None = None
     ) -> SceneOptions:
-        """Re-sample the options (same cube size and mount) and apply them in place."""
-        options = sample_scene(rng, self.options, ranges)
+        """Re-sample the options around :attr:`base` (same cube size and mount) and apply
+        them in place."""
+        options = sample_scene(rng, self.base or self.options, ranges)
         self.apply(options)
         return options

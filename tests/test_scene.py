@@ -97,6 +97,9 @@ def test_scene_factory_is_seeded_and_randomizes_in_place() -> None:
     adr = model.joint("cube_joint").qposadr[0]
     sponge = model.body("sponge").pos
     assert np.allclose(a.data.qpos[adr : adr + 2], np.add(sponge[:2], new.cube_xy))
+    # Explicit options for one episode do not leak into the next random one.
+    a.apply(new.with_(cube_alpha=0.5))
+    assert a.randomize(rng).cube_alpha == a.base.cube_alpha != 0.5
     empty = SimScene.build(SceneOptions(include_cube=False))
     with pytest.raises(KeyError):
         empty.model.body("cube")
