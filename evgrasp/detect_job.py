@@ -29,8 +29,8 @@ from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import (
     SPONGE_SIZE,
     SceneOptions,
+    cube_yaw,
 )
-from evgrasp.envs.scene import cube_yaw as true_yaw
 from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
@@ -113,7 +113,7 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
                     detected += 1
                     truth = data.body("cube").xpos
                     pos_err.append(float(np.linalg.norm(pose.position - truth) * 1e3))
-                    yaw_err.append(yaw_error_deg(pose.yaw, true_yaw(data)))
+                    yaw_err.append(yaw_error_deg(pose.yaw, cube_yaw(data)))
                     err = ((pose.position - truth) * 1e3).tolist()
                     per_trial.append({"trial": k, "error_xyz_mm": err, "yaw_error_deg": yaw_err[-1],
                                       "iou": float(pose.iou)})  # fmt: skip

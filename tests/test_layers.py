@@ -54,17 +54,14 @@ def test_import_contract_holds_and_catches_a_back_edge(tmp_path) -> None:
 
 
 def _modules_of(layer: str) -> list[str]:
+    import importlib
     import pkgutil
 
-    import evgrasp
-
     pkg = f"evgrasp.{layer}"
-    mod = __import__(pkg, fromlist=["_"])
-    names = [pkg] + [
+    mod = importlib.import_module(pkg)
+    return [pkg] + [
         m.name for m in pkgutil.walk_packages(mod.__path__, prefix=f"{pkg}.") if not m.ispkg
     ]
-    assert evgrasp
-    return names
 
 
 @pytest.mark.parametrize("layer", LAYERS)
