@@ -135,57 +135,10 @@ def bench_emulator(args: argparse.Namespace) -> dict:
     return out
 
 
-def bench_io(args: argparse.Namespace) -> dict:
-    """EVT2 decode throughput on the real sample (or a synthetic file), vs expelliarmus."""
-    import tempfile
-    from pathlib import Path
+def _bench_io(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_io import bench_io
 
-    from evgrasp.perception.events.io import read_events, write_events
-    from evgrasp.perception.events.types import make_events
-
-    sample = Path(args.sample)
-    files = {}
-    tmp = tempfile.TemporaryDirectory()
-    if sample.exists():
-        files["sample"] = sample
-    rng = np.random.default_rng(0)
-    n = 20_000_000
-    big = make_events(np.sort(rng.integers(0, 60_000_000, n)), rng.integers(0, 640, n),
-                      rng.integers(0, 480, n), rng.integers(0, 2, n))  # fmt: skip
-    files["synthetic_20M"] = write_events(Path(tmp.name) / "big.raw", big, 640, 480)
-    del big
-    out: dict = {}
-    try:
-        from expelliarmus import Wizard
-    except ImportError:
-        Wizard = None
-    for name, path in files.items():
-        read_events(path)  # warm the page cache
-        best = min(_timed(lambda p=path: read_events(p)) for _ in range(args.repeat))
-        count = len(read_events(path)[0])
-        out[f"{name}_events"] = count
-        out[f"{name}_mev_per_s"] = count / best / 1e6
-        log(f"bench: {name}: {count / best / 1e6:.1f} Mev/s")
-        from evgrasp.perception.events import accel, evt2
-
-        out["compiled_decoder"] = accel.available()
-        if accel.available():
-            evt2.Evt2Decoder.use_compiled = False
-            try:
-                slow = min(_timed(lambda p=path: read_events(p)) for _ in range(args.repeat))
-            finally:
-                evt2.Evt2Decoder.use_compiled = True
-            out[f"{name}_numpy_path_mev_per_s"] = count / slow / 1e6
-            log(f"bench: {name}: numpy path {count / slow / 1e6:.1f} Mev/s")
-        if Wizard is not None:
-            wiz = Wizard(encoding="evt2", fpath=str(path))
-            ref = min(_timed(wiz.read) for _ in range(args.repeat))
-            out[f"{name}_expelliarmus_mev_per_s"] = count / ref / 1e6
-            out[f"{name}_ratio_vs_expelliarmus"] = ref / best
-            log(f"bench: {name}: expelliarmus {count / ref / 1e6:.1f} Mev/s")
-    out["expelliarmus_installed"] = Wizard is not None
-    tmp.cleanup()
-    return out
+    return bench_io(args)
 
 
 def _timed(fn) -> float:
@@ -200,7 +153,7 @@ def _bench_env(args: argparse.Namespace) -> dict:
     return bench_env(args)
 
 
-TARGETS = {"emulator": bench_emulator, "io": bench_io, "env": _bench_env}
+TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env}
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:

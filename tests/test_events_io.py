@@ -254,3 +254,52 @@ def test_compiled_and_numpy_evt2_decoders_agree(rng) -> None:
         d.use_compiled = compiled
         with pytest.raises(EventError, match="unknown event type 0x3 at word 123"):
             d.decode(bad)
+
+
+def _random_evt3_words(rng, n: int) -> np.ndarray:
+    """A random but valid EVT 3.0 word stream: every known type, vectors near the right edge
+    kept in range, TIME_HIGH walking forward (with a wrap and one implausible jump)."""
+    share = {0x0: 0.1, 0x2: 0.3, 0x3: 0.08, 0x4: 0.12, 0x5: 0.1, 0x6: 0.15, 0x7: 0.02,
+             0xA: 0.02, 0xE: 0.02, 0xF: 0.02, 0x8: 0.07}  # fmt: skip
+    kinds = rng.choice(list(share), n, p=list(share.values()))
+    payload = rng.integers(0, 1 << 12, n)
+    payload[kinds == 0x3] %= 1800  # base x leaves room for a few vectors
+    high = (np.cumsum(kinds == 0x8) * 37 + 4000) % 4096  # wraps the 12-bit counter
+    payload[kinds == 0x8] = high[kinds == 0x8]
+    payload[int(np.flatnonzero(kinds == 0x8)[n // 50])] = 1234  # an implausible step
+    words = (kinds << 12) | payload
+    # Keep vectors inside x < 2048: a new base before every 10th vector word.
+    vec = np.flatnonzero((kinds == 0x4) | (kinds == 0x5))
+    words[vec[::10]] = (0x3 << 12) | 100
+    return words.astype(np.uint16)
+
+
+def test_compiled_and_numpy_evt3_decoders_agree(rng) -> None:
+    from evgrasp.perception.events import accel
+
+    if not accel.available():
+        pytest.skip("numba not installed (optional 'fast' extra)")
+    words = _random_evt3_words(rng, 60_000)
+    outs = []
+    for compiled in (True, False):
+        d = evt3_mod.Evt3Decoder()
+        d.use_compiled = compiled
+        outs.append((np.concatenate([d.decode(b) for b in np.array_split(words, 9)]), d))
+    (a, da), (b, db) = outs
+    assert len(a) > 50_000 and np.array_equal(a, b)
+    assert (da.high, da.low, da.y, da.pol) == (db.high, db.low, db.y, db.pol)
+    assert da.jumps.count == db.jumps.count >= 1
+    assert da.jumps.first_index == db.jumps.first_index
+    bad = words.copy()
+    bad[321] = 0x9000
+    for compiled in (True, False):
+        d = evt3_mod.Evt3Decoder()
+        d.use_compiled = compiled
+        with pytest.raises(EventError, match="unknown event type 0x9 at word 321"):
+            d.decode(bad)
+    past = np.array([0x3000 | 2040, 0x4FFF], dtype=np.uint16)
+    for compiled in (True, False):
+        d = evt3_mod.Evt3Decoder()
+        d.use_compiled = compiled
+        with pytest.raises(EventError, match="past x = 2047"):
+            d.decode(past)

@@ -16,6 +16,9 @@ def register(sub) -> None:
     p.add_argument(
         "--run60-sensor-lux", type=float, default=0.2, help="uniform field of the 60 s run"
     )
+    p.add_argument("--io-events", type=int, default=20_000_000, help="synthetic events (io)")
+    p.add_argument("--large-events", type=int, default=1_000_000_000,
+                   help="events of the streamed large file (io; 0 skips it)")  # fmt: skip
     p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)

@@ -1,8 +1,9 @@
 """Optional compiled decoders (``pip install 'evgrasp[fast]'`` brings numba).
 
-The numpy decoders in :mod:`.evt2` define the behaviour; these produce identical output (a
-test compares them) about 5-10x faster. numba is imported on first use only; without it
-:func:`available` is False and the numpy path is used. ``EVGRASP_NO_NUMBA=1`` forces numpy.
+The numpy decoders in :mod:`.evt2` and :mod:`.evt3` define the behaviour; these produce
+identical output (tests compare them) about 5-30x faster. numba is imported on first use
+only; without it :func:`available` is False and the numpy path is used;
+``EVGRASP_NO_NUMBA=1`` forces numpy.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import os
 
 import numpy as np
 
-from evgrasp.perception.events.types import EVENT_DTYPE
+from evgrasp.perception.events.types import EVENT_DTYPE, concat_events
 
 _HIGH_RANGE = 1 << 28
 
@@ -27,7 +28,8 @@ def available() -> bool:
 def _kernels() -> dict:
     import numba
 
-    return {"evt2": numba.njit(cache=True, nogil=True)(_evt2_kernel)}
+    jit = numba.njit(cache=True, nogil=True)
+    return {"evt2": jit(_evt2_kernel), "evt3": jit(_evt3_kernel)}
 
 
 def _evt2_kernel(w, out, time_high, seen_high, max_step, stats):  # pragma: no cover - compiled
@@ -95,3 +97,128 @@ def decode_evt2(w: np.ndarray, time_high: int, seen_high: bool, max_step: int):
         w, out, np.int64(time_high), seen_high, np.int64(max_step), stats
     )
     return out[:n], int(th), bool(seen), stats
+
+
+_EVT3_KNOWN = 0b1101_0101_1111_1101  # bit k set: type k is known (0,2,3,4,5,6,7,8,A,C,E,F)
+
+
+def _evt3_kernel(w, start, out, state, max_step, stats):  # pragma: no cover - compiled
+    """Decode EVT 3.0 words ``w[start:]`` into ``out`` in stream order, as
+    :class:`.evt3.Evt3Decoder`; returns the index of the first word not decoded (``w.size``
+    unless ``out`` filled up: fewer than 12 free slots).
+
+    state = [high (unwrapped), low, y, x of the next vector bit, polarity, seen_high], updated
+    in place. stats = [n_events, max_x, max_y, unsorted, bad_index, n_jumps,
+    first_jump_index, first_jump_step, past_x_index]. Stops at an unknown type (bad_index) or
+    at a vector running past x = 2047 (past_x_index).
+    """
+    high, low, y, vx, pol, seen = state[0], state[1], state[2], state[3], state[4], state[5]
+    half = 2048
+    n = 0
+    last_t = -1
+    cap = out.size - 12
+    i = start
+    while i < w.size:
+        if n > cap:
+            break
+        v = w[i]
+        k = v >> 12
+        i += 1
+        if k == 0x2 or k == 0x4 or k == 0x5:
+            t = (high << 12) | low
+            if k == 0x2:
+                x = v & 0x7FF
+                out[n].t = t
+                out[n].x = x
+                out[n].y = y
+                out[n].p = (v >> 11) & 1
+                n += 1
+                if x > stats[1]:
+                    stats[1] = x
+            else:
+                width = 12 if k == 0x4 else 8
+                m = v & (0xFFF if k == 0x4 else 0xFF)
+                for b in range(width):
+                    if (m >> b) & 1:
+                        x = vx + b
+                        if x > 2047:
+                            stats[8] = i - 1
+                            break
+                        out[n].t = t
+                        out[n].x = x
+                        out[n].y = y
+                        out[n].p = pol
+                        n += 1
+                        if x > stats[1]:
+                            stats[1] = x
+                if stats[8] >= 0:
+                    break
+                vx += width
+            if y > stats[2]:
+                stats[2] = y
+            if t < last_t:
+                stats[3] += 1
+            last_t = t
+        elif k == 0x6:
+            low = v & 0xFFF
+        elif k == 0x0:
+            y = v & 0x7FF
+        elif k == 0x3:
+            vx = v & 0x7FF
+            pol = (v >> 11) & 1
+        elif k == 0x8:
+            raw = v & 0xFFF
+            base = (high // 4096) * 4096
+            step = raw - high % 4096
+            if seen and step < -half and step + 4096 <= max_step:
+                base += 4096
+            new_high = base + raw
+            if seen and abs(new_high - high) > max_step:
+                if stats[5] == 0:
+                    stats[6] = i - 1
+                    stats[7] = new_high - high
+                stats[5] += 1
+            high = new_high
+            seen = 1
+        elif not (_EVT3_KNOWN >> k) & 1:
+            stats[4] = i - 1
+            break
+    state[0], state[1], state[2], state[3], state[4], state[5] = high, low, y, vx, pol, seen
+    stats[0] = n
+    return i
+
+
+def decode_evt3(w: np.ndarray, state: np.ndarray, max_step: int):
+    """Compiled EVT 3.0 decode of uint16 words ``w``: (events, stats); ``state`` (int64, 6)
+    is carried in place; ``max_step`` is the largest plausible TIME_HIGH step (4096 us units).
+
+    Output starts at one slot per word (vector words can hold up to 12 events: then the
+    kernel stops early and the rest goes to a further buffer)."""
+    kernel = _kernels()["evt3"]
+    total = np.zeros(9, dtype=np.int64)
+    total[1] = total[2] = total[4] = total[8] = -1
+    parts, i = [], 0
+    while True:
+        out = np.empty(max(w.size - i, 0) + 12, dtype=EVENT_DTYPE)
+        stats = np.zeros(9, dtype=np.int64)
+        stats[1] = stats[2] = stats[4] = stats[8] = -1
+        stop = kernel(w, i, out, state, np.int64(max_step), stats)
+        parts.append(out[: stats[0]])
+        total[0] += stats[0]
+        total[1], total[2] = max(total[1], stats[1]), max(total[2], stats[2])
+        total[3] += stats[3] + (len(parts) > 1 and _starts_before(parts))
+        for j in (4, 8):  # first error wins
+            if total[j] < 0:
+                total[j] = stats[j]
+        if total[5] == 0 and stats[5]:
+            total[6], total[7] = stats[6], stats[7]
+        total[5] += stats[5]
+        if stop >= w.size or stats[4] >= 0 or stats[8] >= 0:
+            break
+        i = stop
+    return (parts[0] if len(parts) == 1 else concat_events(parts)), total
+
+
+def _starts_before(parts: list[np.ndarray]) -> bool:
+    a, b = parts[-2], parts[-1]
+    return bool(a.size and b.size and b["t"][0] < a["t"][-1])

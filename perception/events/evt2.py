@@ -15,7 +15,7 @@ import numpy as np
 from evgrasp.perception.events import accel
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, time_words, unwrap
-from evgrasp.perception.events.types import EVENT_DTYPE
+from evgrasp.perception.events.types import EVENT_DTYPE, concat_events
 
 CD_OFF, CD_ON, TIME_HIGH, EXT_TRIGGER, OTHERS, CONTINUED = 0x0, 0x1, 0x8, 0xA, 0xE, 0xF
 KNOWN_TYPES = (CD_OFF, CD_ON, TIME_HIGH, EXT_TRIGGER, OTHERS, CONTINUED)
@@ -177,4 +177,4 @@ def decode_parallel(decoder: Evt2Decoder, words: np.ndarray, pool) -> np.ndarray
         decoder.counts[t] += other.counts[t]
     j = other.jumps
     decoder.jumps.merge(j.count, j.first_index, j.first_step_us)
-    return np.concatenate([a, b])
+    return concat_events([a, b])

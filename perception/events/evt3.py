@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from evgrasp.perception.events import accel
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.time_jumps import MAX_STEP_US, JumpLog, time_words, unwrap
 from evgrasp.perception.events.types import EVENT_DTYPE
@@ -52,7 +53,37 @@ class Evt3Decoder:
         self.words = 0
         self.jumps = JumpLog()
 
+    use_compiled = True
+
     def decode(self, words: np.ndarray) -> np.ndarray:
+        """Decode uint16 words; raises :class:`EventError` on an unknown event type."""
+        if self.use_compiled and accel.available():
+            return self._decode_compiled(np.ascontiguousarray(words, dtype=np.uint16))
+        return self._decode_numpy(words)
+
+    def _decode_compiled(self, w: np.ndarray) -> np.ndarray:
+        state = np.array([self.high, self.low, self.y, self.base_x + self._carry_inc, self.pol,
+                          self.seen_high], dtype=np.int64)  # fmt: skip
+        ev, stats = accel.decode_evt3(w, state, MAX_STEP_US >> 12)
+        if stats[4] >= 0:
+            i = int(stats[4])
+            raise EventError(
+                f"EVT3: unknown event type 0x{int(w[i] >> 12):X} at word {self.words + i} "
+                f"(0x{int(w[i]):04X}): damaged file or not EVT 3.0"
+            )
+        if stats[8] >= 0:
+            raise EventError("EVT3: vector events run past x = 2047: damaged file")
+        self.jumps.merge(int(stats[5]), self.words + int(stats[6]), int(stats[7]) << 12)
+        self.high, self.low, self.y = int(state[0]), int(state[1]), int(state[2])
+        self.base_x, self._carry_inc, self.pol = int(state[3]), 0, int(state[4])
+        self.seen_high = bool(state[5])
+        self.max_x, self.max_y = int(stats[1]), int(stats[2])
+        self.sorted = stats[3] == 0
+        self.words += w.size
+        return ev
+
+    def _decode_numpy(self, words: np.ndarray) -> np.ndarray:
+        self.max_x, self.sorted = None, False  # the reader checks bounds and order itself
         w = words.astype(np.uint16, copy=False).astype(np.int64)
         n = w.size
         kind = w >> 12

@@ -13,9 +13,11 @@ skipped), a binary byte in a ``%`` line (where the header ended), and time jumps
 plausible counter wraps (count and byte offset of the first; :mod:`.time_jumps`), which
 ``strict=True`` turns into an :class:`EventError`.
 
-evgrasp does not depend on expelliarmus (GPL-2.0, incompatible with evgrasp's Apache-2.0, and
-with the EVT 3.0 time-overflow bug described in :mod:`.evt3`) or faery; the decoders here are
-our own.
+The decoders are our own (numpy, and compiled with the ``fast`` extra: :mod:`.accel`), not a
+peer's: measured by ``evgrasp bench io`` they are faster than faery 0.7.1 and expelliarmus 1.1.12
+on EVT 2.0 and 3.0 and exact where those are not (faery keeps the larger of two decreasing EVT 3.0
+TIME_LOW words; expelliarmus has the EVT 3.0 time-overflow bug described in :mod:`.evt3`).
+expelliarmus is also GPL-2.0, which evgrasp's Apache-2.0 cannot take as a dependency.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from evgrasp.perception.events.raw_header import (
     header_geometry,
     parse_header,
 )
-from evgrasp.perception.events.types import EVENT_DTYPE, events_from_columns
+from evgrasp.perception.events.types import EVENT_DTYPE, concat_events, events_from_columns
 
 FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz")
 HOLDBACK_US = 4096
@@ -66,6 +68,10 @@ class EventFileInfo:
     time_jumps: int = 0
     first_time_jump_byte: int = -1
     header_note: str = ""
+    units: int = 0
+    """Words (RAW) or records (DAT) in the file; for HDF5 / NPZ, events."""
+    count: int = 0
+    """Events (HDF5 / NPZ: known up front; RAW / DAT: 0)."""
 
 
 def _format_from_path(path: Path) -> str | None:
@@ -161,10 +167,9 @@ def iter_events(
     if fmt not in FORMATS:
         raise EventError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
     if fmt in ("hdf5", "npz"):
-        events, info = (_read_hdf5 if fmt == "hdf5" else _read_npz_info)(p, width, height)
+        events, info = _read_columnar(p, fmt, width, height)
         if info_out is not None:
             info_out.append(info)
-        _check_bounds(events, info, 0)
         for i in range(0, len(events), chunk):
             yield events[i : i + chunk]
         return
@@ -187,6 +192,7 @@ def iter_events(
     tail = payload % unit
     info = EventFileInfo(str(p), fmt, w, h, dict(header.fields), skipped_bytes=tail)
     info.header_note = header.note
+    info.units = payload // unit
     if info_out is not None:
         info_out.append(info)
     if header.note:
@@ -229,7 +235,7 @@ def iter_events(
             else:
                 # Small inversion across the block boundary: merge, keep the tail back.
                 info.reordered += int(np.count_nonzero(ev["t"] < prev["t"][-1]))
-                merged = np.concatenate([prev, ev])
+                merged = concat_events([prev, ev])
                 merged = merged[np.argsort(merged["t"], kind="stable")]
                 cut = int(np.searchsorted(merged["t"], merged["t"][-1] - HOLDBACK_US))
                 if cut:
@@ -279,24 +285,49 @@ def read_events(
     height: int | None = None,
     strict: bool = False,
 ) -> tuple[np.ndarray, EventFileInfo]:
-    """All events of a file, sorted by t, and what the reader found about it."""
+    """All events of a file, sorted by t, and what the reader found about it.
+
+    RAW and DAT files are decoded in cache-sized blocks straight into one output array sized
+    from the file (one slot per word or record; it grows for EVT 3.0 vector-heavy data). The
+    returned array may be a view of a larger allocation whose unused tail was never touched
+    (costs address space, not memory).
+    """
+    p = Path(path)
+    _regular_file(p)
+    if (format or detect_format(p)) in ("hdf5", "npz"):
+        return _read_columnar(p, format or detect_format(p), width, height)
     info_list: list[EventFileInfo] = []
-    chunks = list(
-        iter_events(
-            path,
-            4_000_000,
-            format=format,
-            width=width,
-            height=height,
-            info_out=info_list,
-            strict=strict,
-        )
-    )
-    if not chunks:
-        events = np.zeros(0, dtype=EVENT_DTYPE)
-    else:  # chunks come sorted and in order (iter_events guarantees it)
-        events = chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
-    return events, info_list[0]
+    chunks = iter_events(path, 262_144, format=format, width=width, height=height,
+                         info_out=info_list, strict=strict)  # fmt: skip
+    first = next(chunks, None)
+    info = info_list[0]
+    if first is None:
+        return np.zeros(0, dtype=EVENT_DTYPE), info
+    out = _Collector(max(info.units, len(first)))
+    out.add(first)
+    for ev in chunks:
+        out.add(ev)
+    return out.events(), info
+
+
+class _Collector:
+    """Event chunks copied into one growing array (raw record copies: fast)."""
+
+    def __init__(self, capacity: int) -> None:
+        self._raw = np.empty(capacity, dtype=np.dtype((np.void, EVENT_DTYPE.itemsize)))
+        self._n = 0
+
+    def add(self, ev: np.ndarray) -> None:
+        end = self._n + len(ev)
+        if end > len(self._raw):
+            grown = np.empty(max(end, len(self._raw) * 3 // 2), dtype=self._raw.dtype)
+            grown[: self._n] = self._raw[: self._n]
+            self._raw = grown
+        self._raw[self._n : end] = ev.view(self._raw.dtype)
+        self._n = end
+
+    def events(self) -> np.ndarray:
+        return self._raw[: self._n].view(EVENT_DTYPE)
 
 
 def write_events(
@@ -381,6 +412,14 @@ def _raw_header(fmt: str, width: int, height: int, extra: dict[str, str] | None)
     if fmt != "dat":
         lines.append("% end")
     return "\n".join(lines) + "\n"
+
+
+def _read_columnar(p: Path, fmt: str, width, height) -> tuple[np.ndarray, EventFileInfo]:
+    """HDF5 / NPZ: all events at once (validated columns), bounds checked."""
+    events, info = (_read_hdf5 if fmt == "hdf5" else _read_npz_info)(p, width, height)
+    info.units = info.count = len(events)
+    _check_bounds(events, info, 0)
+    return events, info
 
 
 def _read_npz_info(path: Path, width, height) -> tuple[np.ndarray, EventFileInfo]:

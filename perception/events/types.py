@@ -13,6 +13,15 @@ def empty_events(n: int = 0) -> np.ndarray:
     return np.empty(n, dtype=EVENT_DTYPE)
 
 
+def concat_events(chunks: list[np.ndarray]) -> np.ndarray:
+    """Concatenate event arrays (as raw records: numpy's field-by-field copy of structured
+    arrays is several times slower)."""
+    if not chunks:
+        return empty_events(0)
+    raw = np.concatenate([c.view(np.dtype((np.void, EVENT_DTYPE.itemsize))) for c in chunks])
+    return raw.view(EVENT_DTYPE)
+
+
 def make_events(t, x, y, p) -> np.ndarray:
     """Pack column arrays into an event array (no sorting)."""
     t = np.asarray(t)
