@@ -180,11 +180,12 @@ def frames_from_recordings(paths: list[Path], width=None,
     last event of each recording.
     """
     from evgrasp.perception.events.accumulate import count_frames
-    from evgrasp.perception.events.io import read_events
+    from evgrasp.perception.events.io import read_events, require_geometry
 
     frames, sizes, durations = [], {}, []
     for p in paths:
         ev, info = read_events(p, width=width, height=height)
+        require_geometry(info)
         if len(ev) == 0:
             raise PerceptionError(f"{p}: recording has no events")
         sizes[p] = (info.width, info.height)

@@ -145,9 +145,10 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
 
 def run_recording(path: str, calib: str | None, out_png: str | None, window: float | None) -> dict:
     from evgrasp.perception.events.accumulate import count_frames
-    from evgrasp.perception.events.io import read_events
+    from evgrasp.perception.events.io import read_events, require_geometry
 
     ev, info = read_events(path)
+    require_geometry(info)
     if len(ev) == 0:
         det = CubeDetection(False, "recording has no events")
         span = 1.0

@@ -8,6 +8,7 @@ import sys
 import tempfile
 
 import cv2
+import numpy as np
 
 
 def run_cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -43,14 +44,12 @@ def test_cli_bad_input_is_one_line_and_nonzero(tmp_path) -> None:
 
 
 def _ramp_png(path) -> str:
-    import numpy as np
 
     cv2.imwrite(str(path), np.tile(np.linspace(0, 255, 320).astype(np.uint8), (240, 1)))
     return str(path)
 
 
 def test_emulate_writes_npz_and_json(tmp_path) -> None:
-    import numpy as np
 
     out = tmp_path / "ev.npz"
     proc = run_cli(
@@ -90,7 +89,6 @@ def test_emulate_bad_input_writes_nothing(tmp_path) -> None:
 
 
 def _write_sample_file(tmp_path):
-    import numpy as np
 
     from evgrasp.perception.events.io import write_events
     from evgrasp.perception.events.types import make_events
@@ -157,3 +155,30 @@ def test_written_files_have_normal_permissions(tmp_path) -> None:
     finally:
         os.umask(umask)
     assert (tmp_path / "x.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_dat_without_geometry_reads_converts_and_says_inferred(tmp_path) -> None:
+    """N-CARS-style DAT: no Width / Height lines. Counting and converting work with the
+    geometry inferred (and flagged); a frame needs the real geometry and asks for it."""
+    from evgrasp.perception.events import dat
+    from evgrasp.perception.events.io import read_events
+
+    _, ev = _write_sample_file(tmp_path)
+    ev = ev[(ev["x"] < 120) & (ev["y"] < 100)]
+    path = tmp_path / "ncars.dat"
+    path.write_bytes(b"% Data file containing CD events.\n% Version 2\n"
+                     + bytes([dat.EVENT_TYPE_CD, 8]) + dat.encode(ev).tobytes())  # fmt: skip
+    info = json.loads(run_cli("events", "info", str(path), "--json").stdout.splitlines()[-1])
+    assert info["count"] == len(ev) and info["geometry_inferred"] is True
+    assert (info["width"], info["height"]) == (ev["x"].max() + 1, ev["y"].max() + 1)
+    out = tmp_path / "ncars.npz"
+    proc = run_cli("events", "convert", str(path), str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.splitlines()[-1])["geometry_inferred"] is True
+    back, binfo = read_events(out)
+    assert np.array_equal(back, ev) and not binfo.geometry_inferred
+    proc = run_cli("events", "accumulate", str(path), "--out", str(tmp_path / "f.png"))
+    assert proc.returncode == 2 and "pass --width and --height" in proc.stderr
+    proc = run_cli("events", "accumulate", str(path), "--width", "120", "--height", "100",
+                   "--out", str(tmp_path / "f.png"))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr

@@ -16,6 +16,7 @@ from evgrasp.perception.events.io import (
     EventFileWarning,
     iter_events,
     read_events,
+    require_geometry,
     write_events,
 )
 from evgrasp.perception.events.types import make_events
@@ -115,9 +116,13 @@ def test_geometry_from_generation_or_caller(tmp_path, rng) -> None:
     assert read_events(gen3)[1].width == 640
     bare = tmp_path / "bare.raw"
     bare.write_bytes(b"% evt 2.0\n" + body)
+    ev, info = read_events(bare)  # inferred: the events' bounding box, flagged
+    assert info.geometry_inferred and len(ev) == 100
+    assert (info.width, info.height) == (ev["x"].max() + 1, ev["y"].max() + 1)
     with pytest.raises(EventError, match="geometry unknown"):
-        read_events(bare)
+        require_geometry(info)
     ev, info = read_events(bare, width=1280, height=720)
+    assert not info.geometry_inferred and require_geometry(info) == (1280, 720)
     assert (info.width, info.height) == (1280, 720) and len(ev) == 100
 
 

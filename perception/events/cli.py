@@ -115,6 +115,7 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
         "format": info.format,
         "width": info.width,
         "height": info.height,
+        "geometry_inferred": info.geometry_inferred,
         "count": n,
         "t_first_us": t_first,
         "t_last_us": t_last,
@@ -131,6 +132,8 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
     if not args.json:
         for key in ("format", "width", "height", "count", "t_first_us", "t_last_us"):
             print(f"{key}: {result[key]}")
+        if info.geometry_inferred:
+            print("geometry: inferred from the events (the file does not say it)")
         print(f"on_fraction: {result['on_fraction']:.4f}")
         print(f"rate: {result['rate_ev_per_s']:.0f} ev/s ({result['rate_hz_per_pixel']:.3f} Hz/px)")
     return result
@@ -141,10 +144,19 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
 
     info_list: list = []
     counted = {"n": 0}
+    geometry = _geometry_args(args)
+    probe: list = []
+    next(iter_events(args.input, format=args.in_format, info_out=probe, **geometry), None)
+    if probe and probe[0].geometry_inferred:
+        # The file does not say its geometry: one pass finds the events' bounding box, so
+        # that the output header (which every writer needs) is right from the start.
+        for _ in iter_events(args.input, format=args.in_format, info_out=probe, **geometry):
+            pass
+        geometry = {**geometry, "width": probe[-1].width, "height": probe[-1].height}
 
     def chunks():
         for ev in iter_events(args.input, format=args.in_format, info_out=info_list,
-                              **_geometry_args(args)):  # fmt: skip
+                              **geometry):  # fmt: skip
             counted["n"] += len(ev)
             yield ev
 
@@ -158,8 +170,12 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
         yield from gen
 
     out = write_events(args.output, all_chunks(), info.width, info.height, format=args.out_format)
+    inferred = bool(probe and probe[0].geometry_inferred)
     result = {"input": args.input, "output": str(out), "events": counted["n"],
-              "from": info.format, "width": info.width, "height": info.height}  # fmt: skip
+              "from": info.format, "width": info.width, "height": info.height,
+              "geometry_inferred": inferred}  # fmt: skip
+    if inferred:
+        log(f"convert: geometry {info.width}x{info.height} inferred from the events")
     if not args.json:
         print(f"{counted['n']} events {info.format} -> {out}")
     return result
@@ -170,7 +186,7 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
 
     from evgrasp.core.files import write_png
     from evgrasp.perception.events.accumulate import binary_frame
-    from evgrasp.perception.events.io import iter_events
+    from evgrasp.perception.events.io import iter_events, require_geometry
 
     if args.t1 is not None and args.t0 is not None and args.t1 <= args.t0:
         raise EventError(f"--t1 ({args.t1}) must be after --t0 ({args.t0})")
@@ -181,6 +197,7 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
                           **_geometry_args(args)):  # fmt: skip
         info = info_list[0]
         if counts is None:
+            require_geometry(info)
             counts = np.zeros((2, info.height, info.width), np.int64)
         t = ev["t"]
         lo = 0 if args.t0 is None else np.searchsorted(t, args.t0)
@@ -193,6 +210,7 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
         n += len(sel)
     info = info_list[0]
     if counts is None:
+        require_geometry(info)
         counts = np.zeros((2, info.height, info.width), np.int64)
     if args.mode == "binary":
         img = binary_frame(counts)

@@ -68,6 +68,9 @@ class EventFileInfo:
     time_jumps: int = 0
     first_time_jump_byte: int = -1
     header_note: str = ""
+    geometry_inferred: bool = False
+    """The file does not say its geometry: width / height are the bounding box of the events
+    read so far (final once the whole file is read)."""
     units: int = 0
     """Words (RAW) or records (DAT) in the file; for HDF5 / NPZ, events."""
     count: int = 0
@@ -121,20 +124,26 @@ def detect_format(path: str | os.PathLike) -> str:
     raise EventError(f"{path}: unknown event file type (expected .raw, .dat, .h5/.hdf5, .npz)")
 
 
-def _geometry(path: Path, header: Header, width: int | None, height: int | None) -> tuple[int, int]:
-    claimed = header_geometry(header)
+def _geometry(header: Header, width: int | None, height: int | None) -> tuple[int, int] | None:
+    """Geometry from the caller, else the header; None when neither says (then inferred)."""
     if width is not None or height is not None:
         if width is None or height is None:
             raise EventError("give both width and height, or neither")
         if not (0 < width <= MAX_SENSOR_SIDE and 0 < height <= MAX_SENSOR_SIDE):
             raise EventError(f"impossible geometry {width}x{height}")
         return int(width), int(height)
-    if claimed is None:
+    return header_geometry(header)
+
+
+def require_geometry(info: EventFileInfo) -> tuple[int, int]:
+    """(width, height) of a file whose geometry is known, for commands that need it up front
+    (frames, calibration); an inferred geometry is refused with what to do about it."""
+    if info.geometry_inferred:
         raise EventError(
-            f"{path}: geometry unknown (no format/geometry line, sensor generation not "
-            "recognised); pass width and height"
+            f"{info.path}: geometry unknown (no format/geometry line, sensor generation not "
+            "recognised); pass --width and --height"
         )
-    return claimed
+    return info.width, info.height
 
 
 def iter_events(
@@ -174,7 +183,8 @@ def iter_events(
             yield events[i : i + chunk]
         return
     header, size = _open_raw_header(p)
-    w, h = _geometry(p, header, width, height)
+    geometry = _geometry(header, width, height)
+    w, h = geometry or (0, 0)  # unknown: grows to the events' bounding box while reading
     unit = {"evt2": 4, "evt3": 2, "dat": 8}[fmt]
     offset = header.size
     if fmt == "dat":
@@ -193,6 +203,7 @@ def iter_events(
     info = EventFileInfo(str(p), fmt, w, h, dict(header.fields), skipped_bytes=tail)
     info.header_note = header.note
     info.units = payload // unit
+    info.geometry_inferred = geometry is None
     if info_out is not None:
         info_out.append(info)
     if header.note:
@@ -266,6 +277,10 @@ def _check_bounds(ev: np.ndarray, info: EventFileInfo, first_unit: int, decoder=
     if not ev.size:
         return
     max_x = getattr(decoder, "max_x", None)
+    if info.geometry_inferred:
+        mx, my = (max_x, decoder.max_y) if max_x is not None else (ev["x"].max(), ev["y"].max())
+        info.width, info.height = max(info.width, int(mx) + 1), max(info.height, int(my) + 1)
+        return
     if max_x is not None and max_x < info.width and decoder.max_y < info.height:
         return
     bad = (ev["x"] >= info.width) | (ev["y"] >= info.height)
