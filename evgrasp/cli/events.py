@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+FORMATS = ["evt2", "evt3", "dat", "hdf5", "npz", "aedat4"]
+
 
 def register(sub) -> None:
     p = sub.add_parser("events", help="inspect, convert and accumulate event files")
@@ -17,19 +19,22 @@ def register(sub) -> None:
             action="store_true",
             help="time jumps that are not plausible counter wraps are errors, not warnings",
         )
+        q.add_argument("--topic", help="AEDAT 4 stream or ROS bag topic (default: the first)")
         q.add_argument("--json", action="store_true")
 
     q = ev.add_parser("info", help="format, geometry, count, time span, ON fraction, rate")
     q.add_argument("file")
-    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    q.add_argument("--format", choices=FORMATS)
     common(q)
     q.set_defaults(func=_lazy("cmd_events_info"))
 
-    q = ev.add_parser("convert", help="convert between RAW EVT2/EVT3, DAT, HDF5 and NPZ")
+    q = ev.add_parser("convert", help="convert between any two formats (see 'info')")
     q.add_argument("input")
     q.add_argument("output")
-    q.add_argument("--in-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
-    q.add_argument("--out-format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    q.add_argument("--in-format", choices=FORMATS)
+    q.add_argument("--out-format", choices=FORMATS)
+    q.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4",
+                   help="AEDAT 4 output packets")  # fmt: skip
     common(q)
     q.set_defaults(func=_lazy("cmd_events_convert"))
 
@@ -39,7 +44,7 @@ def register(sub) -> None:
     q.add_argument("--t1", type=int, help="end in [us] (exclusive)")
     q.add_argument("--out", required=True, help="output PNG")
     q.add_argument("--mode", choices=["binary", "counts"], default="binary")
-    q.add_argument("--format", choices=["evt2", "evt3", "dat", "hdf5", "npz"])
+    q.add_argument("--format", choices=FORMATS)
     common(q)
     q.set_defaults(func=_lazy("cmd_events_accumulate"))
 

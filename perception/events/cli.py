@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -128,12 +129,15 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
         "first_time_jump_byte": info.first_time_jump_byte if info.time_jumps else None,
         "header_note": info.header_note,
         "header": info.header,
+        "streams": [dataclasses.asdict(s) for s in info.streams],
     }
     if not args.json:
         for key in ("format", "width", "height", "count", "t_first_us", "t_last_us"):
             print(f"{key}: {result[key]}")
         if info.geometry_inferred:
             print("geometry: inferred from the events (the file does not say it)")
+        for st in info.streams:
+            print(f"stream {st.name}: {st.type}, {st.packets} packets")
         print(f"on_fraction: {result['on_fraction']:.4f}")
         print(f"rate: {result['rate_ev_per_s']:.0f} ev/s ({result['rate_hz_per_pixel']:.3f} Hz/px)")
     return result
@@ -169,7 +173,8 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
             yield first
         yield from gen
 
-    out = write_events(args.output, all_chunks(), info.width, info.height, format=args.out_format)
+    out = write_events(args.output, all_chunks(), info.width, info.height, format=args.out_format,
+                       compression=args.compression)  # fmt: skip
     inferred = bool(probe and probe[0].geometry_inferred)
     result = {"input": args.input, "output": str(out), "events": counted["n"],
               "from": info.format, "width": info.width, "height": info.height,
@@ -229,4 +234,5 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
 
 def _geometry_args(args: argparse.Namespace) -> dict:
     """Reader keywords from the common options (geometry, ``--strict``)."""
-    return {"width": args.width, "height": args.height, "strict": args.strict}
+    return {"width": args.width, "height": args.height, "strict": args.strict,
+            "stream": args.topic}  # fmt: skip

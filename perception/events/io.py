@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from evgrasp.core.files import atomic_path
-from evgrasp.perception.events import dat, evt2, evt3
+from evgrasp.perception.events import aedat4, dat, evt2, evt3
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.npz import read_npz, write_npz_stream
 from evgrasp.perception.events.raw_header import (
@@ -45,7 +45,7 @@ from evgrasp.perception.events.raw_header import (
 )
 from evgrasp.perception.events.types import EVENT_DTYPE, concat_events, events_from_columns
 
-FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz")
+FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz", "aedat4")
 HOLDBACK_US = 4096
 """Events this close to a chunk's end wait for the next chunk, to undo small inversions."""
 
@@ -74,12 +74,15 @@ class EventFileInfo:
     units: int = 0
     """Words (RAW) or records (DAT) in the file; for HDF5 / NPZ, events."""
     count: int = 0
-    """Events (HDF5 / NPZ: known up front; RAW / DAT: 0)."""
+    """Events (HDF5 / NPZ: known up front; AEDAT 4: once read; RAW / DAT: 0)."""
+    streams: list = field(default_factory=list)
+    """AEDAT 4: every stream of the file (:class:`.aedat4.Stream`, with packet counts)."""
 
 
 def _format_from_path(path: Path) -> str | None:
     ext = path.suffix.lower()
-    return {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".npz": "npz"}.get(ext)
+    return {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".npz": "npz",
+            ".aedat4": "aedat4"}.get(ext)  # fmt: skip
 
 
 def _regular_file(path: Path) -> None:
@@ -110,6 +113,10 @@ def detect_format(path: str | os.PathLike) -> str:
     fmt = _format_from_path(p)
     if fmt:
         return fmt
+    _regular_file(p)
+    with open(p, "rb") as f:
+        if f.read(len(aedat4.MAGIC)) == aedat4.MAGIC:
+            return "aedat4"
     header, _ = _open_raw_header(p)
     try:
         version = evt_version(header)
@@ -155,6 +162,7 @@ def iter_events(
     height: int | None = None,
     info_out: list | None = None,
     strict: bool = False,
+    stream: str | None = None,
 ) -> Iterator[np.ndarray]:
     """Sorted chunks of about ``chunk`` events from an event file.
 
@@ -167,6 +175,7 @@ def iter_events(
         info_out: If a list is given, the file's :class:`EventFileInfo` is appended to it
             before the first chunk.
         strict: Raise :class:`EventError` on time jumps instead of warning.
+        stream: AEDAT 4: the event stream (name or id; default the first).
     """
     p = Path(path)
     _regular_file(p)
@@ -181,6 +190,9 @@ def iter_events(
             info_out.append(info)
         for i in range(0, len(events), chunk):
             yield events[i : i + chunk]
+        return
+    if fmt == "aedat4":
+        yield from _iter_aedat4(p, chunk, width, height, stream, info_out)
         return
     header, size = _open_raw_header(p)
     geometry = _geometry(header, width, height)
@@ -217,43 +229,104 @@ def iter_events(
     n_units = payload // unit
     decoder = {"evt2": evt2.Evt2Decoder, "evt3": evt3.Evt3Decoder, "dat": dat.DatDecoder}[fmt]()
     dtype = {"evt2": "<u4", "evt3": "<u2", "dat": dat.RECORD}[fmt]
-    done = 0
-    prev: np.ndarray | None = None
     pool = ThreadPoolExecutor(2) if fmt == "evt2" and n_units > 400_000 else None
-    with open(p, "rb") as f, pool or contextlib.nullcontext():
-        f.seek(offset)
-        while done < n_units:
-            count = min(chunk, n_units - done)
-            block = np.fromfile(f, dtype=dtype, count=count)
-            if block.size != count:
-                raise EventError(f"{path}: file shrank while reading")
-            ev = evt2.decode_parallel(decoder, block, pool) if pool else decoder.decode(block)
-            _check_bounds(ev, info, done, decoder)
-            if decoder.jumps.count > info.time_jumps:
-                _report_jumps(info, decoder.jumps, offset, unit, strict)
-            done += count
-            if not getattr(decoder, "sorted", False):
-                t = ev["t"]
-                inverted = int(np.count_nonzero(t[1:] < t[:-1])) if t.size > 1 else 0
-                if inverted:
-                    info.reordered += inverted
-                    ev = ev[np.argsort(t, kind="stable")]
-            if prev is None or not prev.size:
-                prev = ev
-            elif not ev.size or ev["t"][0] >= prev["t"][-1]:
-                yield prev
-                prev = ev
-            else:
-                # Small inversion across the block boundary: merge, keep the tail back.
-                info.reordered += int(np.count_nonzero(ev["t"] < prev["t"][-1]))
-                merged = concat_events([prev, ev])
-                merged = merged[np.argsort(merged["t"], kind="stable")]
-                cut = int(np.searchsorted(merged["t"], merged["t"][-1] - HOLDBACK_US))
-                if cut:
-                    yield merged[:cut]
-                prev = merged[cut:]
+
+    def blocks() -> Iterator[tuple[np.ndarray, bool]]:
+        done = 0
+        with open(p, "rb") as f, pool or contextlib.nullcontext():
+            f.seek(offset)
+            while done < n_units:
+                count = min(chunk, n_units - done)
+                block = np.fromfile(f, dtype=dtype, count=count)
+                if block.size != count:
+                    raise EventError(f"{path}: file shrank while reading")
+                ev = evt2.decode_parallel(decoder, block, pool) if pool else decoder.decode(block)
+                _check_bounds(ev, info, done, decoder)
+                if decoder.jumps.count > info.time_jumps:
+                    _report_jumps(info, decoder.jumps, offset, unit, strict)
+                done += count
+                yield ev, bool(getattr(decoder, "sorted", False))
+
+    yield from _in_order(blocks(), info)
+
+
+def _in_order(
+    blocks: Iterable[tuple[np.ndarray, bool]], info: EventFileInfo
+) -> Iterator[np.ndarray]:
+    """Sorted chunks from decoded blocks in file order (each with "known sorted"): small
+    inversions inside a block and across block boundaries (up to :data:`HOLDBACK_US`) are
+    re-sorted and counted in ``info.reordered``; a larger step back is an error."""
+    prev: np.ndarray | None = None
+    last_out = None  # time of the last event yielded
+    for ev, known_sorted in blocks:
+        if not known_sorted:
+            t = ev["t"]
+            inverted = int(np.count_nonzero(t[1:] < t[:-1])) if t.size > 1 else 0
+            if inverted:
+                info.reordered += inverted
+                ev = ev[np.argsort(t, kind="stable")]
+        if ev.size and last_out is not None and ev["t"][0] < last_out:
+            raise EventError(
+                f"{info.path}: events go back in time by {last_out - int(ev['t'][0])} us, more "
+                f"than the reader's {HOLDBACK_US} us re-ordering window: not a time-ordered "
+                "recording"
+            )
+        if prev is None or not prev.size:
+            prev = ev
+        elif not ev.size or ev["t"][0] >= prev["t"][-1]:
+            last_out = int(prev["t"][-1])
+            yield prev
+            prev = ev
+        else:
+            # Small inversion across the block boundary: merge, keep the tail back.
+            info.reordered += int(np.count_nonzero(ev["t"] < prev["t"][-1]))
+            merged = concat_events([prev, ev])
+            merged = merged[np.argsort(merged["t"], kind="stable")]
+            cut = int(np.searchsorted(merged["t"], merged["t"][-1] - HOLDBACK_US))
+            if cut:
+                last_out = int(merged["t"][cut - 1])
+                yield merged[:cut]
+            prev = merged[cut:]
     if prev is not None and prev.size:
         yield prev
+
+
+def _iter_aedat4(p: Path, chunk: int, width, height, name, info_out) -> Iterator[np.ndarray]:
+    header = aedat4.read_header(p)
+    s = aedat4.event_stream(p, header, name)
+    given = _geometry(Header(), width, height)
+    w, h = given or (s.width, s.height)
+    info = EventFileInfo(str(p), "aedat4", w, h, {"compression": header.compression,
+                                                   "stream": s.name})  # fmt: skip
+    info.geometry_inferred = not (w and h)
+    info.streams = header.streams
+    if info_out is not None:
+        info_out.append(info)
+    scan = aedat4.PacketScan()
+
+    def blocks() -> Iterator[tuple[np.ndarray, bool]]:
+        parts, n = [], 0
+        for ev in aedat4.iter_packets(p, header, s, scan):
+            _check_bounds(ev, info, scan.packets)
+            parts.append(ev)
+            n += len(ev)
+            if n >= chunk:
+                yield concat_events(parts), False
+                parts, n = [], 0
+        if parts:
+            yield concat_events(parts), False
+
+    yield from _in_order(blocks(), info)
+    info.units = info.count = scan.events
+    if scan.truncated_at >= 0:
+        info.skipped_bytes = scan.truncated_bytes
+        warnings.warn(
+            f"{p}: file ends inside the packet at byte {scan.truncated_at}: read "
+            f"{scan.events} events from {scan.packets} packets, skipped the last "
+            f"{scan.truncated_bytes} bytes",
+            EventFileWarning,
+            stacklevel=3,
+        )
 
 
 def _report_jumps(info: EventFileInfo, jumps, offset: int, unit: int, strict: bool) -> None:
@@ -299,6 +372,7 @@ def read_events(
     width: int | None = None,
     height: int | None = None,
     strict: bool = False,
+    stream: str | None = None,
 ) -> tuple[np.ndarray, EventFileInfo]:
     """All events of a file, sorted by t, and what the reader found about it.
 
@@ -313,7 +387,7 @@ def read_events(
         return _read_columnar(p, format or detect_format(p), width, height)
     info_list: list[EventFileInfo] = []
     chunks = iter_events(path, 262_144, format=format, width=width, height=height,
-                         info_out=info_list, strict=strict)  # fmt: skip
+                         info_out=info_list, strict=strict, stream=stream)  # fmt: skip
     first = next(chunks, None)
     info = info_list[0]
     if first is None:
@@ -353,10 +427,12 @@ def write_events(
     *,
     format: str | None = None,
     header: dict[str, str] | None = None,
+    compression: str = "lz4",
 ) -> Path:
     """Write events (an array, or an iterable of sorted chunks) to ``path``, atomically.
 
     Format from ``format`` or the extension (``.raw`` = EVT 2.0 unless ``format="evt3"``).
+    ``compression``: AEDAT 4 packets, ``lz4`` (DV's default), ``zstd`` or ``none``.
     """
     p = Path(path)
     fmt = format or _format_from_path(p) or ("evt2" if p.suffix.lower() == ".raw" else None)
@@ -389,6 +465,10 @@ def write_events(
         return p
     if fmt == "hdf5":
         _write_hdf5(p, checked(), width, height)
+        return p
+    if fmt == "aedat4":
+        with atomic_path(p, ".aedat4") as tmp, open(tmp, "wb") as f:
+            aedat4.write(f, checked(), width, height, compression)
         return p
     with atomic_path(p) as tmp, open(tmp, "wb") as f:
         f.write(_raw_header(fmt, width, height, header).encode("ascii"))
