@@ -25,7 +25,30 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = {"evt2": ".raw", "evt3": ".raw", "dat": ".dat", "npz": ".npz", "hdf5": ".h5"}
+FORMATS = {
+    "evt2": ".raw",
+    "evt3": ".raw",
+    "dat": ".dat",
+    "npz": ".npz",
+    "hdf5": ".h5",
+    "aedat4": ".aedat4",
+    "rosbag1": ".bag",
+    "mcap": "",
+    "sqlite3": "",
+}
+"""Case name -> file suffix; ``rosbag1`` / ``mcap`` / ``sqlite3`` are ROS bags (ROS 2 ones are
+folders: their storage file is damaged)."""
+
+
+def _write(path: Path, ev, case: str) -> Path:
+    """A valid recording of ``case``; returns the file to damage."""
+    from evgrasp.perception.events.io import write_events
+
+    if case in ("rosbag1", "mcap", "sqlite3"):
+        write_events(path, ev, 640, 480, format="rosbag",
+                     storage="sqlite3" if case == "sqlite3" else "mcap")  # fmt: skip
+        return path if path.is_file() else next(f for f in path.iterdir() if f.suffix != ".yaml")
+    return write_events(path, ev, 640, 480, format=case)
 
 
 def damage(raw: bytearray, rng: np.random.Generator) -> tuple[bytearray, int]:
@@ -54,8 +77,10 @@ def _alarm(*_):
 
 
 def run_format(args: tuple[str, int, int, str]) -> dict:
+    import shutil
+
     from evgrasp.perception.events import EventError
-    from evgrasp.perception.events.io import EventFileWarning, read_events, write_events
+    from evgrasp.perception.events.io import EventFileWarning, read_events
     from evgrasp.perception.events.time_jumps import MAX_STEP_US
     from evgrasp.perception.events.types import make_events
 
@@ -71,16 +96,17 @@ def run_format(args: tuple[str, int, int, str]) -> dict:
         t = np.sort(rng.integers(1_000_000, 3_000_000, 400))
         ev = make_events(t, rng.integers(0, 640, 400), rng.integers(0, 480, 400),
                          rng.integers(0, 2, 400))  # fmt: skip
-        src = write_events(Path(folder) / f"ok_{fmt}{FORMATS[fmt]}", ev, 640, 480, format=fmt)
-        raw, n_damage = damage(bytearray(src.read_bytes()), rng)
-        path = Path(folder) / f"bad_{fmt}{FORMATS[fmt]}"
-        path.write_bytes(bytes(raw))
+        path = Path(folder) / f"case_{fmt}{FORMATS[fmt]}"
+        shutil.rmtree(path, ignore_errors=True)
+        target = _write(path, ev, fmt)
+        raw, n_damage = damage(bytearray(target.read_bytes()), rng)
+        target.write_bytes(bytes(raw))
         t0 = time.perf_counter()
         signal.alarm(10)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", EventFileWarning)
-                back, _ = read_events(path, format=fmt)
+                back, _ = read_events(path)
             warned = any(issubclass(w.category, EventFileWarning) for w in caught)
             if warned:
                 counts["warning"] += 1

@@ -182,3 +182,34 @@ def test_dat_without_geometry_reads_converts_and_says_inferred(tmp_path) -> None
     proc = run_cli("events", "accumulate", str(path), "--width", "120", "--height", "100",
                    "--out", str(tmp_path / "f.png"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
+
+
+def test_events_info_lists_bag_topics_and_converts_bags_and_aedat4(tmp_path) -> None:
+    """RAW -> ROS 2 bag (EVT3 packets) -> AEDAT 4 -> ROS 1 bag, each read by ``info``."""
+    path, ev = _write_sample_file(tmp_path)
+    bag = tmp_path / "rec_bag"
+    proc = run_cli("events", "convert", str(path), str(bag), "--out-format", "rosbag",
+                   "--message", "evt3", "--storage", "sqlite3", "--out-topic", "/cam/events",
+                   "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(run_cli("events", "info", str(bag), "--json").stdout.splitlines()[-1])
+    assert info["format"] == "rosbag" and info["count"] == len(ev)
+    assert [(s["name"], s["type"]) for s in info["streams"]] == [
+        ("/cam/events", "event_camera_msgs/msg/EventPacket")
+    ]
+    aedat = tmp_path / "rec.aedat4"
+    proc = run_cli("events", "convert", str(bag), str(aedat), "--topic", "/cam/events")
+    assert proc.returncode == 0, proc.stderr
+    ros1 = tmp_path / "rec.bag"
+    assert (
+        run_cli("events", "convert", str(aedat), str(ros1), "--message", "prophesee").returncode
+        == 0
+    )
+    info = json.loads(run_cli("events", "info", str(ros1), "--json").stdout.splitlines()[-1])
+    assert (info["count"], info["t_first_us"], info["t_last_us"]) == (
+        len(ev),
+        int(ev["t"][0]),
+        int(ev["t"][-1]),
+    )
+    proc = run_cli("events", "info", str(bag), "--topic", "/missing")
+    assert proc.returncode == 2 and "no event topic '/missing'" in proc.stderr

@@ -1,10 +1,10 @@
-"""``evgrasp events info|convert|accumulate``: Prophesee RAW (EVT 2/3), DAT, HDF5, NPZ."""
+"""``evgrasp events info|convert|accumulate``: RAW (EVT 2/3), DAT, HDF5, NPZ, AEDAT 4, ROS bags."""
 
 from __future__ import annotations
 
 import argparse
 
-FORMATS = ["evt2", "evt3", "dat", "hdf5", "npz", "aedat4"]
+FORMATS = ["evt2", "evt3", "dat", "hdf5", "npz", "aedat4", "rosbag"]
 
 
 def register(sub) -> None:
@@ -35,6 +35,12 @@ def register(sub) -> None:
     q.add_argument("--out-format", choices=FORMATS)
     q.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4",
                    help="AEDAT 4 output packets")  # fmt: skip
+    q.add_argument("--message", choices=["dvs", "prophesee", "evt3", "mono"], default="dvs",
+                   help="ROS bag output: dvs_msgs / prophesee_event_msgs EventArray, or "
+                   "event_camera_msgs EventPacket with evt3 or mono payloads")  # fmt: skip
+    q.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap",
+                   help="ROS 2 bag output storage (a .bag output is ROS 1)")  # fmt: skip
+    q.add_argument("--out-topic", default="/events", help="ROS bag output topic")
     common(q)
     q.set_defaults(func=_lazy("cmd_events_convert"))
 

@@ -12,9 +12,9 @@ whose root table holds a vector of elements. An event is a 16-byte struct: int64
 bytes. The packet index (``FileDataTable``) ends the file.
 
 Only one event stream is decoded (the first, or the one named); other streams are counted
-and skipped (:attr:`~.io.EventFileInfo.streams`). A file that ends inside a packet yields
-what came before, with a warning saying how much was read; a packet that does not decompress
-or parse is an error naming its byte offset.
+and skipped (:attr:`~.io.EventFileInfo.streams`, :class:`~.types.StreamInfo`). A file that
+ends inside a packet yields what came before, with a warning saying how much was read; a
+packet that does not decompress or parse is an error naming its byte offset.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
-from evgrasp.perception.events.types import EVENT_DTYPE
+from evgrasp.perception.events.types import EVENT_DTYPE, StreamInfo
 
 MAGIC = b"#!AER-DAT4.0\r\n"
 COMPRESSIONS = {0: "none", 1: "lz4", 2: "lz4", 3: "zstd", 4: "zstd"}
@@ -40,25 +40,12 @@ PACKET_EVENTS = 16_384
 
 
 @dataclass
-class Stream:
-    """One stream of the info node: id, name (``originalOutputName``), type identifier."""
-
-    id: int
-    name: str
-    type: str
-    width: int = 0
-    height: int = 0
-    packets: int = 0
-    elements: int = 0
-
-
-@dataclass
 class Aedat4Header:
     """What the IOHeader says, and where the packets start and end [bytes]."""
 
     compression: str
     data_table_position: int
-    streams: list[Stream] = field(default_factory=list)
+    streams: list[StreamInfo] = field(default_factory=list)
     packets_start: int = 0
 
 
@@ -228,7 +215,7 @@ def read_header(path: Path) -> Aedat4Header:
     return header
 
 
-def _streams(path: Path, xml: str) -> list[Stream]:
+def _streams(path: Path, xml: str) -> list[StreamInfo]:
     try:
         root = ET.fromstring(xml.rstrip("\0"))
     except ET.ParseError as exc:
@@ -241,7 +228,7 @@ def _streams(path: Path, xml: str) -> list[Stream]:
         info = {a.get("key"): (a.text or "") for a in node.findall("node/attr")}
         if "typeIdentifier" not in attrs:
             continue
-        s = Stream(int(node.get("name")), attrs.get("originalOutputName", node.get("name")),
+        s = StreamInfo(int(node.get("name")), attrs.get("originalOutputName", node.get("name")),
                    attrs["typeIdentifier"])  # fmt: skip
         try:
             s.width, s.height = int(info.get("sizeX", 0)), int(info.get("sizeY", 0))
@@ -251,7 +238,7 @@ def _streams(path: Path, xml: str) -> list[Stream]:
     return out
 
 
-def event_stream(path: Path, header: Aedat4Header, name: str | None) -> Stream:
+def event_stream(path: Path, header: Aedat4Header, name: str | None) -> StreamInfo:
     """The event stream to decode: the named one (by name or id), else the first."""
     events = [s for s in header.streams if s.type == "EVTS"]
     if name is not None:
@@ -274,7 +261,7 @@ class PacketScan:
     truncated_bytes: int = 0
 
 
-def iter_packets(path: Path, header: Aedat4Header, stream: Stream,
+def iter_packets(path: Path, header: Aedat4Header, stream: StreamInfo,
                  scan: PacketScan) -> Iterator[np.ndarray]:  # fmt: skip
     """Event arrays of ``stream``, one per packet, in file order (other streams counted)."""
     _, decompress = _codec(header.compression)

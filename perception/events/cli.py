@@ -137,7 +137,7 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
         if info.geometry_inferred:
             print("geometry: inferred from the events (the file does not say it)")
         for st in info.streams:
-            print(f"stream {st.name}: {st.type}, {st.packets} packets")
+            print(f"stream {st.name}: {st.type}, {st.packets} packets / messages")
         print(f"on_fraction: {result['on_fraction']:.4f}")
         print(f"rate: {result['rate_ev_per_s']:.0f} ev/s ({result['rate_hz_per_pixel']:.3f} Hz/px)")
     return result
@@ -174,7 +174,8 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
         yield from gen
 
     out = write_events(args.output, all_chunks(), info.width, info.height, format=args.out_format,
-                       compression=args.compression)  # fmt: skip
+                       compression=args.compression, topic=args.out_topic,
+                       message=args.message, storage=args.storage)  # fmt: skip
     inferred = bool(probe and probe[0].geometry_inferred)
     result = {"input": args.input, "output": str(out), "events": counted["n"],
               "from": info.format, "width": info.width, "height": info.height,

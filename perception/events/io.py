@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from evgrasp.core.files import atomic_path
-from evgrasp.perception.events import aedat4, dat, evt2, evt3
+from evgrasp.perception.events import aedat4, dat, evt2, evt3, rosbag
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.npz import read_npz, write_npz_stream
 from evgrasp.perception.events.raw_header import (
@@ -45,7 +45,7 @@ from evgrasp.perception.events.raw_header import (
 )
 from evgrasp.perception.events.types import EVENT_DTYPE, concat_events, events_from_columns
 
-FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz", "aedat4")
+FORMATS = ("evt2", "evt3", "dat", "hdf5", "npz", "aedat4", "rosbag")
 HOLDBACK_US = 4096
 """Events this close to a chunk's end wait for the next chunk, to undo small inversions."""
 
@@ -80,15 +80,20 @@ class EventFileInfo:
 
 
 def _format_from_path(path: Path) -> str | None:
+    if rosbag.is_bag(path):
+        return "rosbag"
     ext = path.suffix.lower()
     return {".dat": "dat", ".h5": "hdf5", ".hdf5": "hdf5", ".npz": "npz",
             ".aedat4": "aedat4"}.get(ext)  # fmt: skip
 
 
 def _regular_file(path: Path) -> None:
-    """Refuse what is not a regular file (a FIFO or device would block or never end)."""
+    """Refuse what is not a regular file (a FIFO or device would block or never end); a ROS 2
+    bag folder is accepted."""
     if not path.exists():
         raise EventError(f"{path}: no such file")
+    if path.is_dir() and rosbag.is_bag(path):
+        return
     if path.is_dir():
         raise EventError(f"{path}: is a folder, not an event file")
     if not path.is_file():
@@ -193,6 +198,9 @@ def iter_events(
         return
     if fmt == "aedat4":
         yield from _iter_aedat4(p, chunk, width, height, stream, info_out)
+        return
+    if fmt == "rosbag":
+        yield from _iter_bag(p, chunk, width, height, stream, info_out)
         return
     header, size = _open_raw_header(p)
     geometry = _geometry(header, width, height)
@@ -329,6 +337,31 @@ def _iter_aedat4(p: Path, chunk: int, width, height, name, info_out) -> Iterator
         )
 
 
+def _iter_bag(p: Path, chunk: int, width, height, topic, info_out) -> Iterator[np.ndarray]:
+    bag = rosbag.BagReader(p, topic)
+    given = _geometry(Header(), width, height)
+    info = EventFileInfo(str(p), "rosbag", *(given or (0, 0)), {"topic": bag.stream.name,
+                         "message": bag.stream.type, "ros": "2" if bag.ros2 else "1"})  # fmt: skip
+    info.streams = bag.streams
+    info.geometry_inferred = True  # until the first message says it (or the caller did)
+    if given:
+        info.geometry_inferred = False
+    if info_out is not None:
+        info_out.append(info)
+
+    def blocks() -> Iterator[tuple[np.ndarray, bool]]:
+        for ev in bag.blocks(chunk):
+            if info.geometry_inferred and bag.width and bag.height:
+                info.width, info.height, info.geometry_inferred = bag.width, bag.height, False
+            _check_bounds(ev, info, bag.stream.elements)
+            yield ev, False
+
+    yield from _in_order(blocks(), info)
+    info.units = info.count = bag.stream.elements
+    if bag.first_stamp_ns is not None:
+        info.header["first_header_stamp_ns"] = str(bag.first_stamp_ns)
+
+
 def _report_jumps(info: EventFileInfo, jumps, offset: int, unit: int, strict: bool) -> None:
     """Count new time jumps; warn at the first one (error when ``strict``)."""
     first = info.time_jumps == 0
@@ -428,11 +461,17 @@ def write_events(
     format: str | None = None,
     header: dict[str, str] | None = None,
     compression: str = "lz4",
+    topic: str = "/events",
+    message: str = "dvs",
+    storage: str = "mcap",
 ) -> Path:
     """Write events (an array, or an iterable of sorted chunks) to ``path``, atomically.
 
     Format from ``format`` or the extension (``.raw`` = EVT 2.0 unless ``format="evt3"``).
     ``compression``: AEDAT 4 packets, ``lz4`` (DV's default), ``zstd`` or ``none``.
+    ROS bags (``format="rosbag"``; a ``.bag`` path is ROS 1, anything else a ROS 2 bag folder
+    in ``storage`` ``mcap`` or ``sqlite3``): ``topic``, and ``message`` one of
+    :data:`.rosbag.MESSAGES` (``dvs``, ``prophesee``, ``evt3`` / ``mono`` packets).
     """
     p = Path(path)
     fmt = format or _format_from_path(p) or ("evt2" if p.suffix.lower() == ".raw" else None)
@@ -470,6 +509,9 @@ def write_events(
         with atomic_path(p, ".aedat4") as tmp, open(tmp, "wb") as f:
             aedat4.write(f, checked(), width, height, compression)
         return p
+    if fmt == "rosbag":
+        rosbag.write(p, checked(), width, height, topic=topic, message=message, storage=storage)
+        return p
     with atomic_path(p) as tmp, open(tmp, "wb") as f:
         f.write(_raw_header(fmt, width, height, header).encode("ascii"))
         if fmt == "dat":
@@ -483,9 +525,23 @@ def write_events(
             elif fmt == "evt3":
                 f.write(evt3.encode(ev, 0 if last_t is None else last_t >> 12).tobytes())
             else:
+                _check_dat_times(ev, last_t)
                 f.write(dat.encode(ev).tobytes())
             last_t = int(ev["t"][-1])
     return p
+
+
+def _check_dat_times(ev: np.ndarray, last_t: int | None) -> None:
+    """DAT stores t modulo 2^32 and a reader unwraps only plausible steps: the first time must
+    be below 2^32 us and no step may exceed :data:`.dat.MAX_STEP_US`, or times would change."""
+    t = ev["t"]
+    if last_t is None and int(t[0]) >= 1 << 32:
+        raise EventError(f"DAT cannot store a first event time of {int(t[0])} us (>= 2^32 us, "
+                         "71.6 min): shift the times or use another format")  # fmt: skip
+    steps = np.diff(t, prepend=t[0] if last_t is None else last_t)
+    if steps.size and int(steps.max()) > dat.MAX_STEP_US:
+        raise EventError(f"DAT cannot store a gap of {int(steps.max())} us between events "
+                         f"(at most {dat.MAX_STEP_US} us)")  # fmt: skip
 
 
 def _raw_header(fmt: str, width: int, height: int, extra: dict[str, str] | None) -> str:

@@ -2,10 +2,35 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 EVENT_DTYPE = np.dtype([("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1")])
 """Events: t in [us] (sorted), x, y in [px] (OpenCV image coordinates), p = 1 ON / 0 OFF."""
+
+
+@dataclass
+class StreamInfo:
+    """One stream of a container file (an AEDAT 4 stream, a ROS bag topic).
+
+    Attributes:
+        id: Stream id (AEDAT 4) or connection index (bags).
+        name: Stream name (AEDAT 4 ``originalOutputName``) or topic.
+        type: Type identifier (``EVTS``, ``IMUS``, ...) or message type.
+        width: Sensor width the stream declares [px] (0: not said).
+        height: Sensor height [px].
+        packets: Packets or messages in the file.
+        elements: Events decoded from it (the stream that was read; 0 for the others).
+    """
+
+    id: int
+    name: str
+    type: str
+    width: int = 0
+    height: int = 0
+    packets: int = 0
+    elements: int = 0
 
 
 def empty_events(n: int = 0) -> np.ndarray:
