@@ -153,7 +153,14 @@ def _bench_env(args: argparse.Namespace) -> dict:
     return bench_env(args)
 
 
-TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env}
+def _bench_dataset(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_dataset import bench_dataset
+
+    return bench_dataset(args)
+
+
+TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env,
+           "dataset": _bench_dataset}  # fmt: skip
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:

@@ -25,6 +25,8 @@ COMMANDS: tuple[str, ...] = (
     "detect",
     "run",
     "ursim",
+    "dataset",
+    "evaluate",
     "bench",
 )
 """Command modules of this package, in ``--help`` order; each imports only argparse when

@@ -1,0 +1,41 @@
+"""``evgrasp evaluate``: success rate of the scripted grasp over many randomized episodes."""
+
+from __future__ import annotations
+
+import argparse
+
+from evgrasp.cli.dataset import _executor_args
+
+
+def register(sub) -> None:
+    p = sub.add_parser("evaluate", help="the scripted grasp (with perception) over N episodes")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    _executor_args(p)
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict:
+    from evgrasp.evaluate import evaluate
+
+    out = evaluate(
+        args.episodes,
+        args.seed,
+        window=args.accumulate,
+        executor=args.executor,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        quiet=args.quiet,
+    )
+    if not args.json:
+        lo, hi = out["ci95"]
+        print(
+            f"{out['successes']}/{out['episodes']} grasps succeeded "
+            f"({100 * out['success_rate']:.1f} %, 95 % interval {100 * lo:.1f}-{100 * hi:.1f} %)"
+        )
+        for f in out["failed_seeds"]:
+            print(f"  seed {f['seed']}: {f['phase']}: {f['reason']}  ({f['replay']})")
+    return out
