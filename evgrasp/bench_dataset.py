@@ -1,16 +1,18 @@
 """``evgrasp bench dataset``: dataset samples per second with 1 and 2 local workers and with
 Ray, and ``evaluate`` episodes per second; all in one run, on the same spec.
 
-Each configuration generates the same ``--samples`` samples (shards of 2, 2 s recordings) into a
-fresh temporary folder, so worker start-up is included, as a user would see it. The Ray run
-starts (and stops) a local instance with as many CPUs as workers; its overhead is reported
-against the local pool with the same number of workers.
+Each configuration generates the same ``--samples`` samples (shards of 4, 2 s recordings) into a
+fresh temporary folder, so worker start-up is included, as a user would see it. Ray runs on a
+local instance started before the clock (as a cluster would be; its start-up is reported as
+``ray_init_s``) with as many CPUs as workers; its overhead is against the local pool with the
+same number of workers.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 from evgrasp.core.files import log
@@ -20,17 +22,26 @@ from evgrasp.datasets.shards import DatasetSpec
 
 
 def bench_dataset(args: argparse.Namespace) -> dict:
-    spec = DatasetSpec(args.samples, 2, SampleConfig(seed=0, duration=2.0))
+    spec = DatasetSpec(args.samples, 4, SampleConfig(seed=0, duration=2.0))
     out: dict = {"samples": args.samples, "duration_s": 2.0}
     runs = [("local", 1), ("local", 2)]
     try:
-        import ray  # noqa: F401
+        import ray
 
         runs.append(("ray", 2))
     except ImportError:
         log("bench dataset: Ray not installed (pip install 'evgrasp[ray]'): skipped")
     with tempfile.TemporaryDirectory() as tmp:
         for executor, workers in runs:
+            if executor == "ray":  # a running instance, as on a cluster (start-up reported)
+                import ray
+
+                from evgrasp.datasets.executors import worker_env
+
+                t0 = time.perf_counter()
+                with worker_env():
+                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+                out["ray_init_s"] = time.perf_counter() - t0
             r = generate(
                 Path(tmp) / f"{executor}{workers}",
                 spec,
@@ -38,6 +49,8 @@ def bench_dataset(args: argparse.Namespace) -> dict:
                 workers=workers,
                 quiet=True,
             )
+            if executor == "ray":
+                ray.shutdown()
             key = f"{executor}_{workers}"
             out[f"{key}_samples_per_s"] = args.samples / r["wall_s"]
             log(f"bench dataset: {key}: {out[f'{key}_samples_per_s']:.2f} samples/s")

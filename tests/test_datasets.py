@@ -56,8 +56,10 @@ def test_two_workers_give_byte_identical_shards(reference, tmp_path) -> None:
 
 def test_ray_executor_gives_the_same_samples(reference, tmp_path) -> None:
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"LP_NUM_THREADS": "1"}})  # fmt: skip
+    from evgrasp.datasets.executors import worker_env
+
+    with worker_env():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         folder = tmp_path / "ds"
         out = generate(folder, SPEC, executor="ray", workers=2, quiet=True)
@@ -89,18 +91,19 @@ def test_a_killed_worker_then_a_rerun_gives_identical_data(reference, tmp_path) 
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     killed = False
-    while time.monotonic() < deadline and proc.poll() is None:
-        # Mid-shard: the worker has a temporary shard file open and nothing is complete yet.
-        if list(folder.glob(".shard_*")) and not (folder / shard_name(0)).exists():
-            for child in _children(proc.pid):
-                if "spawn_main" in Path(f"/proc/{child}/cmdline").read_text():
+    while not killed and time.monotonic() < deadline and proc.poll() is None:
+        # Mid-run: the worker has started making samples (over 1.5 s of CPU: past its
+        # imports) and the last shard is not complete.
+        for child in _children(proc.pid):
+            if "spawn_main" in Path(f"/proc/{child}/cmdline").read_text():
+                fields = Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()
+                cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+                if cpu_s > 1.5 and not (folder / shard_name(1)).exists():
                     os.kill(child, signal.SIGKILL)
                     killed = True
-            if killed:
-                break
         time.sleep(0.02)
     _, err = proc.communicate(timeout=120)
-    assert killed, "no worker was caught mid-shard"
+    assert killed, "no worker was caught mid-run"
     assert proc.returncode == 2 and "a worker process died" in err and "Traceback" not in err
     assert not (folder / shard_name(1)).exists()
     out = generate(folder, SPEC, workers=1, quiet=True)
@@ -171,3 +174,24 @@ def test_evaluate_reports_rate_interval_and_replayable_failures() -> None:
     assert sum(out["failures_by_phase"].values()) == 2 - out["successes"]
     for f in out["failed_seeds"]:
         assert f["replay"] == f"evgrasp demo --seed {f['seed']} --episodes 1"
+
+
+def test_a_full_disk_is_a_clear_error_and_leaves_no_shard(tmp_path) -> None:
+    """A 600 kB tmpfs (needs root and mount rights; skipped elsewhere)."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mnt)],
+                          capture_output=True)  # fmt: skip
+    if done.returncode:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        cmd = [sys.executable, "-m", "evgrasp.cli", "dataset", "generate", "--out",
+               str(mnt / "ds"), "--samples", "2", "--shard-size", "2", "--duration", "0.5",
+               "--quiet"]  # fmt: skip
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
+        assert "cannot write shard 0" in proc.stderr and "No space left" in proc.stderr
+        assert sorted(p.name for p in (mnt / "ds").iterdir()) == ["manifest.json"]
+        assert json.loads((mnt / "ds" / "manifest.json").read_text())["shards"] == {}
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)

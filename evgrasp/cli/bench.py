@@ -19,7 +19,7 @@ def register(sub) -> None:
     p.add_argument("--io-events", type=int, default=20_000_000, help="synthetic events (io)")
     p.add_argument("--large-events", type=int, default=1_000_000_000,
                    help="events of the streamed large file (io; 0 skips it)")  # fmt: skip
-    p.add_argument("--samples", type=int, default=24, help="dataset samples (dataset)")
+    p.add_argument("--samples", type=int, default=96, help="dataset samples (dataset)")
     p.add_argument("--episodes", type=int, default=200,
                    help="evaluate episodes with 2 workers (dataset; 0 skips)")  # fmt: skip
     p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")

@@ -5,9 +5,9 @@ every entry and hands each result to ``on_done`` in the parent as it completes (
 the only writer of shared state such as a manifest). The same ``fn`` runs in both executors.
 
 * ``local``: ``spawn``-started worker processes (a fork of a process that already rendered can
-  deadlock in Mesa); each worker limits Mesa's llvmpipe to one render thread, so that W workers
-  use W cores. A worker that dies breaks the pool: the run stops with an error, and a rerun
-  redoes what was not complete.
+  deadlock in Mesa); each worker limits Mesa's llvmpipe and BLAS to one thread
+  (:data:`WORKER_ENV`), so that W workers use W cores. A worker that dies breaks the pool:
+  the run stops with an error, and a rerun redoes what was not complete.
 * ``ray``: one Ray task per entry, retried on worker loss (``max_retries``); ``ray.init``
   connects to ``address`` (``ray start --head`` on a cluster), or starts a local instance with
   ``workers`` CPUs when None.
@@ -15,6 +15,7 @@ the only writer of shared state such as a manifest). The same ``fn`` runs in bot
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -28,8 +29,25 @@ EXECUTORS = ("local", "ray")
 RAY_RETRIES = 3
 
 
-def _init_worker() -> None:
-    os.environ["LP_NUM_THREADS"] = "1"  # before the worker's first GL context
+WORKER_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}  # fmt: skip
+"""Environment of worker processes: one thread each for Mesa's llvmpipe and the BLAS
+libraries, so that W workers use W cores (not W times the machine)."""
+
+
+@contextlib.contextmanager
+def worker_env():
+    """:data:`WORKER_ENV` in ``os.environ`` while workers start (they inherit it)."""
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run_tasks(
@@ -51,9 +69,7 @@ def run_tasks(
     if executor == "ray":
         _run_ray(fn, args_list, workers, ray_address, on_done)
         return
-    with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=_init_worker
-    ) as pool:
+    with worker_env(), ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
         pending = {pool.submit(fn, *args) for args in args_list}
         try:
             while pending:
@@ -75,12 +91,8 @@ def _run_ray(fn, args_list, workers: int, address: str | None, on_done) -> None:
     started = not ray.is_initialized()
     if started:
         kwargs = {"address": address} if address else {"num_cpus": workers}
-        ray.init(
-            **kwargs,
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": {"LP_NUM_THREADS": "1"}},
-        )
+        with worker_env():  # Ray's worker processes inherit the driver's environment
+            ray.init(**kwargs, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(max_retries=RAY_RETRIES, num_cpus=1)(fn)
         pending = [remote.remote(*args) for args in args_list]

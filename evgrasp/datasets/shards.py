@@ -16,6 +16,7 @@ the same bytes.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import tempfile
@@ -26,6 +27,7 @@ import numpy as np
 
 from evgrasp.core.errors import UsageError
 from evgrasp.core.files import atomic_path
+from evgrasp.datasets.errors import DatasetError
 from evgrasp.datasets.sample import SampleConfig, SampleMaker
 
 SCHEMA = "evgrasp-dataset-1"
@@ -141,34 +143,46 @@ def make_shard(folder: str, spec: DatasetSpec, j: int) -> dict:
     key = tuple(asdict(spec.sample).items())
     maker = _MAKERS.get(key) or _MAKERS.setdefault(key, SampleMaker(spec.sample))
     final = Path(folder) / shard_name(j)
-    fd, tmp_name = tempfile.mkstemp(prefix=".shard_", suffix=".h5", dir=folder)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    # The shard is built in memory, then written with one plain write: a full or failing disk
+    # is then a clean OSError here (HDF5's own buffered writes fail in destructors instead).
+    buffer = io.BytesIO()
     events = 0
+    with h5py.File(buffer, "w", track_order=False) as f:
+        for i in spec.shard_range(j):
+            s = maker.make(i)
+            g = f.create_group(f"sample_{i:07d}", track_order=False)
+            _dataset(g, "events", s.events)
+            _dataset(g, "depth", s.depth)
+            _dataset(g, "mask", s.mask)
+            if s.rgb is not None:
+                _dataset(g, "rgb", s.rgb)
+            g.attrs["labels"] = json.dumps(s.labels, sort_keys=True)
+            events += len(s.events)
+    data = buffer.getbuffer()
+    fd, tmp_name = tempfile.mkstemp(prefix=".shard_", suffix=".h5", dir=folder)
+    tmp = Path(tmp_name)
     try:
-        with h5py.File(tmp, "w", track_order=False) as f:
-            for i in spec.shard_range(j):
-                s = maker.make(i)
-                g = f.create_group(f"sample_{i:07d}", track_order=False)
-                _dataset(g, "events", s.events)
-                _dataset(g, "depth", s.depth)
-                _dataset(g, "mask", s.mask)
-                if s.rgb is not None:
-                    _dataset(g, "rgb", s.rgb)
-                g.attrs["labels"] = json.dumps(s.labels, sort_keys=True)
-                events += len(s.events)
+        with os.fdopen(fd, "wb") as out:
+            out.write(data)
+            out.flush()
+            os.fsync(out.fileno())
+        os.chmod(tmp, 0o644)
         os.replace(tmp, final)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DatasetError(f"cannot write shard {j} in {folder}: {exc.strerror or exc}") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    digest = hashlib.sha256(data).hexdigest()
     r = spec.shard_range(j)
     return {
         "shard": j,
         "first": r.start,
         "count": len(r),
         "events": events,
-        "bytes": final.stat().st_size,
-        "sha256": sha256(final),
+        "bytes": len(data),
+        "sha256": digest,
     }
 
 

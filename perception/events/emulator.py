@@ -16,6 +16,7 @@ renders made with the preset's pinhole intrinsics come out as the real camera wo
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 
@@ -38,18 +39,30 @@ MAX_CHUNK_EVENTS = 2_000_000
 
 
 def distortion_maps(preset: SensorPreset) -> tuple[np.ndarray, np.ndarray]:
-    """``cv2.remap`` maps from the pinhole image to the distorted sensor image. (H, W) each."""
-    h, w = preset.height, preset.width
+    """``cv2.remap`` maps from the pinhole image to the distorted sensor image. (H, W) each.
+
+    Cached per camera geometry (every emulator of a camera shares them: read-only)."""
+    c = preset.camera
+    return _distortion_maps(c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.skew, c.k1, c.k2)
+
+
+@functools.lru_cache(maxsize=8)
+def _distortion_maps(w, h, fx, fy, cx, cy, skew, k1, k2) -> tuple[np.ndarray, np.ndarray]:
+    from evgrasp.core.camera import CameraModel
+
+    cam = CameraModel(w, h, fx=fx, fy=fy, cx=cx, cy=cy, skew=skew, k1=k1, k2=k2)
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
     # For each distorted sensor pixel, the undistorted ray, re-projected with the same K.
     # Iterate the inverse to convergence (OpenCV's default 5 iterations leave ~0.05 px at the
     # image corners for the EVK1's k2).
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
-    cam = preset.camera
     und = cv2.undistortPoints(pts, cam.K, cam.dist, None, cam.K, criteria=criteria)
     map_xy = und.reshape(h, w, 2).astype(np.float32)
-    return map_xy[..., 0].copy(), map_xy[..., 1].copy()
+    maps = map_xy[..., 0].copy(), map_xy[..., 1].copy()
+    for m in maps:
+        m.flags.writeable = False
+    return maps
 
 
 class EventEmulator:
