@@ -105,7 +105,13 @@ def open_for_writing(folder: Path, spec: DatasetSpec) -> dict:
                 f"{folder} is not empty and holds no evgrasp dataset "
                 f"({', '.join(sorted(foreign)[:3])}, ...): choose another --out"
             )
-        manifest = {"schema": SCHEMA, "spec": spec.as_json(), "versions": versions(), "shards": {}}
+        manifest = {
+            "schema": SCHEMA,
+            "spec": spec.as_json(),
+            "sample_rng": "numpy.random.default_rng([seed, index]) for sample index",
+            "versions": versions(),
+            "shards": {},
+        }
         write_manifest(folder, manifest)
         return manifest
     if manifest["spec"] != spec.as_json():
