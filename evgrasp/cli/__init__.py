@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "experiment",
     "calibrate",
     "detect",
+    "reconstruct",
     "run",
     "ursim",
     "dataset",
