@@ -159,8 +159,14 @@ def _bench_dataset(args: argparse.Namespace) -> dict:
     return bench_dataset(args)
 
 
+def _bench_reconstruct(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_reconstruct import bench_reconstruct
+
+    return bench_reconstruct(args)
+
+
 TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env,
-           "dataset": _bench_dataset}  # fmt: skip
+           "dataset": _bench_dataset, "reconstruct": _bench_reconstruct}  # fmt: skip
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:

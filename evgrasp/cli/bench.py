@@ -1,4 +1,4 @@
-"""``evgrasp bench emulator|io|env|dataset``: benchmarks, numbers as JSON."""
+"""``evgrasp bench emulator|io|env|dataset|reconstruct``: benchmarks, numbers as JSON."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import argparse
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and report its numbers")
-    p.add_argument("target", choices=["emulator", "env", "io", "dataset"])
+    p.add_argument("target", choices=["emulator", "env", "io", "dataset", "reconstruct"])
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)
     p.add_argument("--steps", type=int, default=2000, help="state-mode steps (env)")
