@@ -1,5 +1,5 @@
 """Test helpers: a small damped-least-squares IK used where the tests need joint targets
-independently of evgrasp's controllers."""
+independently of evgrasp's controllers, and random byte damage of event files."""
 
 from __future__ import annotations
 
@@ -46,3 +46,28 @@ def solve_ik(
         J = np.vstack([jp[:, va], jr[:, va]])
         q += J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), err)
     return q
+
+
+def damage_outcomes(path, good: bytes, rng, cases: int, max_flips: int = 3) -> set[str]:
+    """Read ``path`` after overwriting 1..``max_flips`` random bytes of ``good``, ``cases``
+    times: {"read", "error"} seen (an EventError is the only failure allowed; anything else
+    propagates and fails the test)."""
+    import warnings
+
+    from evgrasp.perception.events import EventError
+    from evgrasp.perception.events.io import EventFileWarning, read_events
+
+    seen = set()
+    for _ in range(cases):
+        bad = bytearray(good)
+        for i in rng.integers(0, len(bad), int(rng.integers(1, max_flips + 1))):
+            bad[i] = int(rng.integers(0, 256))
+        path.write_bytes(bytes(bad))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", EventFileWarning)
+                read_events(path)
+            seen.add("read")
+        except EventError:
+            seen.add("error")
+    return seen

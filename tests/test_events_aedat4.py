@@ -4,7 +4,6 @@ damaged files give an error or a warning that says how much was read."""
 from __future__ import annotations
 
 import struct
-import warnings
 
 import numpy as np
 import pytest
@@ -12,6 +11,8 @@ import pytest
 from evgrasp.perception.events import EventError, aedat4
 from evgrasp.perception.events.io import EventFileWarning, detect_format, read_events, write_events
 from evgrasp.perception.events.types import make_events
+
+from helpers import damage_outcomes
 
 dv = pytest.importorskip("dv_processing")
 
@@ -122,20 +123,7 @@ def test_damage_gives_errors_naming_the_place_never_a_crash(tmp_path, rng) -> No
     path.write_bytes(bytes(bad))
     with pytest.raises(EventError, match=f"packet at byte {start} does not decode"):
         read_events(path)
-    outcomes = set()
-    for _ in range(300):  # random byte damage anywhere: an EventError or a warning only
-        bad = bytearray(good)
-        for i in rng.integers(0, len(bad), rng.integers(1, 4)):
-            bad[i] = int(rng.integers(0, 256))
-        path.write_bytes(bytes(bad))
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", EventFileWarning)
-                read_events(path)
-            outcomes.add("read")
-        except EventError:
-            outcomes.add("error")
-    assert "error" in outcomes
+    assert "error" in damage_outcomes(path, good, rng, 300)  # never any other exception
 
 
 def test_not_aedat4_and_bad_header(tmp_path) -> None:

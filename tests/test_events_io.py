@@ -254,11 +254,16 @@ def test_compiled_and_numpy_evt2_decoders_agree(rng) -> None:
     assert a["t"][-1] == (1 << 34) + 70  # unwrapped past 2^34 us
     bad = words.copy()
     bad[123] = 0x30000000
+    _both_paths_raise(evt2.Evt2Decoder, bad, "unknown event type 0x3 at word 123")
+
+
+def _both_paths_raise(decoder_type, words: np.ndarray, match: str) -> None:
+    """The compiled and the numpy path of a decoder refuse ``words`` with the same error."""
     for compiled in (True, False):
-        d = evt2.Evt2Decoder()
+        d = decoder_type()
         d.use_compiled = compiled
-        with pytest.raises(EventError, match="unknown event type 0x3 at word 123"):
-            d.decode(bad)
+        with pytest.raises(EventError, match=match):
+            d.decode(words)
 
 
 def _random_evt3_words(rng, n: int) -> np.ndarray:
@@ -297,14 +302,6 @@ def test_compiled_and_numpy_evt3_decoders_agree(rng) -> None:
     assert da.jumps.first_index == db.jumps.first_index
     bad = words.copy()
     bad[321] = 0x9000
-    for compiled in (True, False):
-        d = evt3_mod.Evt3Decoder()
-        d.use_compiled = compiled
-        with pytest.raises(EventError, match="unknown event type 0x9 at word 321"):
-            d.decode(bad)
+    _both_paths_raise(evt3_mod.Evt3Decoder, bad, "unknown event type 0x9 at word 321")
     past = np.array([0x3000 | 2040, 0x4FFF], dtype=np.uint16)
-    for compiled in (True, False):
-        d = evt3_mod.Evt3Decoder()
-        d.use_compiled = compiled
-        with pytest.raises(EventError, match="past x = 2047"):
-            d.decode(past)
+    _both_paths_raise(evt3_mod.Evt3Decoder, past, "past x = 2047")

@@ -15,6 +15,8 @@ from evgrasp.perception.events import EventError, evt3, rosbag
 from evgrasp.perception.events.io import EventFileWarning, detect_format, read_events, write_events
 from evgrasp.perception.events.types import make_events
 
+from helpers import damage_outcomes
+
 pytest.importorskip("rosbags")
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
@@ -215,17 +217,7 @@ def test_damaged_bags_give_clear_errors(tmp_path, rng) -> None:
         except EventError as exc:
             assert str(path) in str(exc)
             outcomes.add("error")
-    for _ in range(60):
-        bad = bytearray(good)
-        for i in rng.integers(0, len(bad), 3):
-            bad[i] = int(rng.integers(0, 256))
-        path.write_bytes(bytes(bad))
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", EventFileWarning)
-                read_events(path)
-        except EventError:
-            outcomes.add("error")
+    outcomes |= damage_outcomes(path, good, rng, 60)
     assert "error" in outcomes
     folder = tmp_path / "exists"
     folder.mkdir()
