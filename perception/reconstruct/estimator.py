@@ -16,8 +16,9 @@
 5. **Spatial prior**: total variation, minimising ``sum_i (z_i - u_i)^2 / (2 var_i) +
    lambda TV(u)`` (Chambolle and Pock 2011, started from the pilot). The data term is in units
    of each pixel's own posterior variance, so the counts set how much each pixel is smoothed;
-   ``lambda`` = :data:`TV_LAMBDA` is a constant of the method (measured over images, lux and
-   windows with ``evgrasp reconstruct --sim``), not a per-image setting.
+   ``lambda`` = :data:`TV_LAMBDA` (:data:`TV_LAMBDA_FLAT` with a flat field) is a constant of
+   the method (measured over images, lux and windows with ``evgrasp reconstruct --sim``), not
+   a per-image setting.
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ ICI_GAMMA = 2.0
 """Half-width of the ICI confidence intervals in posterior standard deviations."""
 TV_LAMBDA = 2.0
 """TV weight in units of the per-pixel noise (see step 5)."""
+TV_LAMBDA_FLAT = 3.0
+"""The same with a flat field: the gain's fixed pattern is gone from the noise, so what is
+left is smoother and a larger weight is best (measured over the same set)."""
 TV_ITERATIONS = 150
 GAIN_BINS = 12
 _CHUNK = 256
