@@ -54,8 +54,9 @@ def test_two_workers_give_byte_identical_shards(reference, tmp_path) -> None:
     _same_samples(folder, reference)
 
 
-def test_ray_executor_gives_the_same_samples(reference, tmp_path) -> None:
+def test_ray_executor_gives_the_same_samples(reference, tmp_path, monkeypatch) -> None:
     ray = pytest.importorskip("ray")
+    monkeypatch.chdir(tmp_path)  # Ray workers start in the driver's folder: not the checkout
     from evgrasp.datasets.executors import worker_env
 
     with worker_env():
@@ -88,7 +89,8 @@ def test_a_killed_worker_then_a_rerun_gives_identical_data(reference, tmp_path) 
     cmd = [sys.executable, "-m", "evgrasp.cli", "dataset", "generate", "--out", str(folder),
            "--samples", "4", "--shard-size", "2", "--seed", "7", "--duration", "0.2",
            "--workers", "1", "--quiet"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    # From a folder without the source checkout: the installed package, as a user runs it.
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     deadline = time.monotonic() + 120
     killed = False
     while not killed and time.monotonic() < deadline and proc.poll() is None:
@@ -188,7 +190,7 @@ def test_a_full_disk_is_a_clear_error_and_leaves_no_shard(tmp_path) -> None:
         cmd = [sys.executable, "-m", "evgrasp.cli", "dataset", "generate", "--out",
                str(mnt / "ds"), "--samples", "2", "--shard-size", "2", "--duration", "0.5",
                "--quiet"]  # fmt: skip
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr
         assert "cannot write shard 0" in proc.stderr and "No space left" in proc.stderr
         assert sorted(p.name for p in (mnt / "ds").iterdir()) == ["manifest.json"]

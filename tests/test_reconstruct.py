@@ -147,12 +147,31 @@ def test_cli_round_trip_emulate_then_reconstruct(tmp_path, card) -> None:
     cv2.imwrite(str(png), np.round(card * 255).astype(np.uint8))
     rec = tmp_path / "rec.npz"
     cli = [sys.executable, "-m", "evgrasp.cli"]
-    done = subprocess.run([*cli, "emulate", str(png), "--duration", "10", "--lux", "30", "--out",
-                           str(rec), "--quiet"], capture_output=True, text=True)  # fmt: skip
+    done = subprocess.run(
+        [
+            *cli,
+            "emulate",
+            str(png),
+            "--duration",
+            "10",
+            "--lux",
+            "30",
+            "--out",
+            str(rec),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     out = tmp_path / "back.png"
-    done = subprocess.run([*cli, "reconstruct", str(rec), "--out", str(out), "--lux", "30",
-                           "--json"], capture_output=True, text=True)  # fmt: skip
+    done = subprocess.run(
+        [*cli, "reconstruct", str(rec), "--out", str(out), "--lux", "30", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.splitlines()[-1])
     assert result["static"] and not result["lux_estimated"] and result["events"] > 0
@@ -165,6 +184,10 @@ def test_cli_round_trip_emulate_then_reconstruct(tmp_path, card) -> None:
     distorted = cv2.remap(card, *em._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     r = np.corrcoef(back.astype(float).ravel(), distorted.ravel())[0, 1]
     assert r > 0.95 and scores(back / 65535.0, distorted)["psnr_db"] > 24
-    bad = subprocess.run([*cli, "reconstruct", str(rec), "--out", str(out), "--window", "12:14"],
-                         capture_output=True, text=True)  # fmt: skip
+    bad = subprocess.run(
+        [*cli, "reconstruct", str(rec), "--out", str(out), "--window", "12:14"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert bad.returncode == 2 and "no events in the window" in bad.stderr
