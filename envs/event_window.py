@@ -36,12 +36,15 @@ class EventWindow:
 
     def __init__(self, shape: tuple[int, int], window_s: float, factor: int = 1) -> None:
         self.shape, self.window_s, self.factor = shape, float(window_s), int(factor)
-        self._chunks: deque[tuple[float, np.ndarray]] = deque()
+        self._chunks: deque[tuple[float, np.ndarray, bool]] = deque()
         self._sum = np.zeros(2 * shape[0] * shape[1], dtype=np.int64)
+        h, w = shape[0] // self.factor, shape[1] // self.factor
+        self._binned = np.zeros((2, h, w), dtype=np.int64)
 
     def clear(self) -> None:
         self._chunks.clear()
         self._sum[:] = 0
+        self._binned[:] = 0
 
     def add(self, events: np.ndarray, t_end: float) -> None:
         """Add the events of the step ending at ``t_end`` [s]; drop steps older than the window."""
@@ -50,10 +53,22 @@ class EventWindow:
         flat = (1 - events["p"].astype(np.int64)) * (h * w) + events["y"].astype(np.int64) * w
         flat += events["x"]
         np.add.at(self._sum, flat, 1)
-        self._chunks.append((t_end, flat))
+        self._push(t_end, flat, False)
+
+    def add_binned(self, counts: np.ndarray, t_end: float) -> None:
+        """Add a step's ON / OFF counts already at the pooled size, shape (2, H / f, W / f)."""
+        self._binned += counts
+        self._push(t_end, counts, True)
+
+    def _push(self, t_end: float, data: np.ndarray, binned: bool) -> None:
+        self._chunks.append((t_end, data, binned))
         # Keep the steps ending within (t_end - window, t_end]; the 1e-9 absorbs float sums.
         while self._chunks and self._chunks[0][0] <= t_end - self.window_s + 1e-9:
-            np.subtract.at(self._sum, self._chunks.popleft()[1], 1)
+            _, old, was_binned = self._chunks.popleft()
+            if was_binned:
+                self._binned -= old
+            else:
+                np.subtract.at(self._sum, old, 1)
 
     def counts(self) -> np.ndarray:
         """ON and OFF counts, shape (2, H / factor, W / factor), uint16 (saturating)."""
@@ -62,4 +77,5 @@ class EventWindow:
         if self.factor > 1:
             f = self.factor
             c = c.reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
+        c = c + self._binned
         return np.minimum(c, np.iinfo(np.uint16).max).astype(np.uint16)

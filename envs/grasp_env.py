@@ -19,6 +19,12 @@ runs the signal path over the step (event times interpolated within it). Depth i
 only after motion; its noise is drawn every step. Counts are sum-pooled from the 640x480 sensor to
 ``event_size``; depth is rendered directly at ``depth_size`` (a scaled D435 field of view).
 
+Gymnasium MuJoCo conventions: ``env.unwrapped.model`` / ``.data`` (the compiled scene and its
+state), ``.dt`` and ``.frame_skip``. Events at a pooled ``event_size`` while nothing moves:
+each bin's counts are drawn as Poisson at the sum of its pixels' mean rates (the superposition
+of many pixels; a test compares it with the pixel-by-pixel path), so a still step at 160x120
+costs a fraction of one at 640x480.
+
 Reward (dense): ``reach + grasp + lift`` with ``reach = 1 - tanh(10 d)`` (d: TCP to cube centre
 in [m]), ``grasp = 1`` when both finger pads touch the cube, ``lift = grasp * min(h / 0.1, 1)``
 (h: cube bottom above the sponge in [m]). Sparse: 1 on success, else 0. Success: grasped and
@@ -225,6 +231,16 @@ class TransparentCubeGraspEnv(gym.Env):
         return np.linalg.inv(T_tcp) @ site_pose_world(self.model, d, "flange")
 
     @property
+    def frame_skip(self) -> int:
+        """Physics steps per environment step (Gymnasium MuJoCo convention)."""
+        return self._n_sub
+
+    @property
+    def dt(self) -> float:
+        """Simulated time per environment step in [s]: ``model.opt.timestep * frame_skip``."""
+        return float(self.model.opt.timestep * self._n_sub)
+
+    @property
     def tcp_to_flange(self) -> np.ndarray:
         """Fixed transform from the ``tcp`` site to the flange (4, 4): T_base_flange =
         T_base_tcp @ tcp_to_flange."""
@@ -299,6 +315,7 @@ class TransparentCubeGraspEnv(gym.Env):
             self.emulator.reseed(int(rng.integers(2**63)))
             self._radiance = self._renderer.radiance(self.data)
             self.emulator.reset(self._radiance, t=0.0)
+            self._binned_rates = None
             self._window.clear()
             self._render_depth()
             self._qpos_seen = self.data.qpos.copy()
@@ -384,10 +401,27 @@ class TransparentCubeGraspEnv(gym.Env):
         # 10 um / 10 urad is ~1/60 pixel at the sponge: below that the scene counts as static.
         moved = np.max(np.abs(self.data.qpos - self._qpos_seen)) > 1e-5
         if moved:
+            if self._binned_rates is not None:
+                # The binned path did not advance the pixels: resume from a steady state of
+                # the still scene at this step's start.
+                self.emulator.reset(self._radiance, t=t - self.config.control_dt)
+                self._binned_rates = None
             self._radiance = self._renderer.radiance(self.data)
             events = self.emulator.step(self._radiance, t)
             self._render_depth()
             self._qpos_seen = self.data.qpos.copy()
+        elif self._window.factor > 1:
+            # Still, binned output: each bin's counts are Poisson at the sum of its pixels'
+            # mean rates (superposition of many pixels); no per-pixel events needed.
+            if self._binned_rates is None:
+                self._binned_rates = self.emulator.binned_static_rates(
+                    self._radiance, self._window.factor
+                )
+                self._t_binned = self.emulator.t
+            dt = t - self._t_binned
+            self._t_binned = t
+            self._window.add_binned(self.emulator.rng.poisson(self._binned_rates * dt), t)
+            return
         else:
             duration = t - self.emulator.t
             chunks = list(self.emulator.static(self._radiance, duration))

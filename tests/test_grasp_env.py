@@ -10,6 +10,7 @@ from importlib import metadata
 from pathlib import Path
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -109,6 +110,41 @@ def test_still_arm_accumulates_static_events_over_the_window():
     assert obs["depth"].dtype == np.float32 and (obs["depth"] > 0).mean() > 0.8
 
 
+def test_binned_still_path_keeps_the_emulators_statistics():
+    """At 160x120 a still step draws each bin's counts as Poisson at the sum of its pixels'
+    mean rates; the pixel-by-pixel static path on the same sensor must agree in mean, bin by
+    bin, and in spread."""
+    from evgrasp.perception.events import EventEmulator
+
+    em = EventEmulator(seed=3)
+    y, x = np.mgrid[0:480, 0:640]
+    img = (0.03 + 0.9 * (x / 640) * (0.5 + 0.5 * (y > 240))).astype(np.float32)
+    em.reset(img)
+    # 10 s: past the start-up of the exact path's leak phases (a few % low in the first 2 s).
+    exact = em.accumulate_static(img, 10.0).reshape(2, 120, 4, 160, 4).sum(axis=(2, 4))
+    mean = 10.0 * em.binned_static_rates(img, 4)
+    binned = np.random.default_rng(0).poisson(mean)
+    for c in (0, 1):
+        assert abs(exact[c].sum() / mean[c].sum() - 1) < 0.03
+        assert abs(binned[c].sum() / mean[c].sum() - 1) < 0.03
+    # Bin by bin, about the same spread around the mean (index of dispersion near 1).
+    d_exact = np.var(exact - mean) / mean.mean()
+    d_binned = np.var(binned - mean) / mean.mean()
+    assert 0.7 < d_exact / d_binned < 1.3
+    # In the environment: still steps, then motion (the emulator resumes), then still again.
+    env = gym.make(ENV_ID, obs_mode="events", event_size=(160, 120), window_s=0.2)
+    env.reset(seed=0)
+    hold = np.zeros(7, np.float32)
+    hold[6] = -1
+    move = hold.copy()
+    move[0] = 0.5
+    totals = [int(env.step(a)[0]["events"].sum()) for a in [hold] * 15 + [move] * 5 + [hold] * 15]
+    env.close()
+    still = totals[14]
+    assert max(totals[15:20]) > 2 * still  # motion: signal events on top of the noise
+    assert 0.7 * still < totals[-1] < 1.5 * still  # still again: back to the static level
+
+
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_vector_envs_run_4_envs_for_100_steps(mode):
     envs = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode=mode, obs_mode="state")
@@ -122,6 +158,14 @@ def test_vector_envs_run_4_envs_for_100_steps(mode):
         assert np.all(np.isfinite(r)) and obs["joint_pos"].shape == (4, 6)
     finally:
         envs.close()
+
+
+def test_gymnasium_mujoco_conventions():
+    env = gym.make(ENV_ID, obs_mode="state", control_dt=0.04)
+    u = env.unwrapped
+    assert isinstance(u.model, mujoco.MjModel) and isinstance(u.data, mujoco.MjData)
+    assert u.frame_skip == 20 and u.dt == pytest.approx(0.04) == u.model.opt.timestep * 20
+    env.close()
 
 
 def test_time_limit_truncates():
