@@ -58,7 +58,6 @@ from evgrasp.envs.scene import (
     SceneOptions,
     arm_dof_indices,
     arm_qpos_indices,
-    cube_lift,
     sponge_top_world,
 )
 from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
@@ -194,6 +193,9 @@ class TransparentCubeGraspEnv(gym.Env):
         jr = self.model.jnt_range[[self.model.joint(j).id for j in ARM_JOINTS]]
         self._q_lo, self._q_hi = jr[:, 0] + math.radians(3), jr[:, 1] - math.radians(3)
         self._cube_geom = self.model.geom("cube").id
+        self._cube_body = self.model.body("cube").id
+        self._cube_half = float(self.model.geom("cube").size[0])
+        self._ws_lo, self._ws_hi = (np.asarray(v, dtype=float) for v in cfg.workspace)
         self._tcp_site = self.model.site("tcp").id
         self._pads = (self.model.geom("left_pad").id, self.model.geom("right_pad").id)
         self._finger = self.model.joint("left_finger_joint").qposadr[0]
@@ -325,9 +327,9 @@ class TransparentCubeGraspEnv(gym.Env):
         a = np.asarray(action, dtype=np.float32)
         if a.shape != (7,):
             raise EnvError(f"action must have shape (7,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise EnvError(f"action contains NaN or inf: {a.tolist()}")
-        if np.any(np.abs(a) > 1.0):
+        if not (np.abs(a) <= 1.0).all():  # one test for the common case (NaN fails it too)
+            if not np.all(np.isfinite(a)):
+                raise EnvError(f"action contains NaN or inf: {a.tolist()}")
             if not self._warned_clip:
                 warnings.warn("actions outside [-1, 1] are clipped", stacklevel=2)
                 self._warned_clip = True
@@ -375,9 +377,8 @@ class TransparentCubeGraspEnv(gym.Env):
         c = self.config
         if c.control_mode == "joint_delta":
             return np.clip(self._q_cmd + a[:6] * c.max_joint_delta, self._q_lo, self._q_hi)
-        lo, hi = np.asarray(c.workspace)
         T = self._T_target.copy()
-        T[:3, 3] = np.clip(T[:3, 3] + a[:3] * c.max_translation, lo, hi)
+        T[:3, 3] = np.clip(T[:3, 3] + a[:3] * c.max_translation, self._ws_lo, self._ws_hi)
         if np.any(a[3:6]):
             T[:3, :3] = _rotvec_matrix(a[3:6] * c.max_rotation) @ T[:3, :3]
         self._T_target = T
@@ -442,8 +443,10 @@ class TransparentCubeGraspEnv(gym.Env):
             # The geom on the other side of each contact with the cube.
             other = np.concatenate([g[g[:, 0] == cube, 1], g[g[:, 1] == cube, 0]])
             n_pads = int(self._pads[0] in other) + int(self._pads[1] in other)
-        lift = cube_lift(self.model, d)
-        dist = float(np.linalg.norm(d.site_xpos[self._tcp_site] - d.body("cube").xpos))
+        cube_pos = d.xpos[self._cube_body]
+        lift = float(cube_pos[2]) - self._cube_half - self._sponge_top
+        dx, dy, dz = d.site_xpos[self._tcp_site] - cube_pos
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n_pads == 2:
             phase = "lifted" if lift > 0.005 else "grasped"
         else:
