@@ -185,6 +185,7 @@ class GraspPolicy:
                 counts, self.c.window_s, depth, self.robot.flange_pose()
             )
             self.last_counts, self.last_detection = counts, det
+            self.last_depth, self.last_pose = depth, pose
             if pose is not None:
                 return pose
             self._log.append(f"observation {k + 1}: {det.reason}")

@@ -1,11 +1,10 @@
 """One simulated grasp episode: a randomized scene, the scripted policy with perception (or
-the oracle), collision counting and optional video frames."""
+the oracle), collision counting and optional video (:mod:`evgrasp.envs.video`)."""
 
 from __future__ import annotations
 
 import time
 
-import cv2
 import mujoco
 import numpy as np
 
@@ -23,10 +22,10 @@ from evgrasp.envs.scene import (
     cube_yaw,
 )
 from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
+from evgrasp.envs.video import EpisodeVideo
 from evgrasp.envs.world import SimScene
 from evgrasp.perception.cube_detection import CubePose
 from evgrasp.perception.cube_perception import CubePerception
-from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
 
 
@@ -41,32 +40,6 @@ class OraclePerception:
 
         pos = self.data.body("cube").xpos.copy()
         return CubeDetection(True, "oracle"), CubePose(pos, cube_yaw(self.data), 1.0)
-
-
-class Recorder:
-    """External view with the latest event frame as an inset, every ``every`` physics steps."""
-
-    def __init__(self, model: mujoco.MjModel, every: int = 20) -> None:
-        self.r = mujoco.Renderer(model, 480, 640)
-        self.cam = mujoco.MjvCamera()
-        self.cam.lookat[:] = [0.0, 0.45, 0.15]
-        self.cam.distance, self.cam.azimuth, self.cam.elevation = 1.3, 140.0, -25.0
-        self.every, self.n, self.frames = every, 0, []
-        self.inset: np.ndarray | None = None
-
-    def __call__(self, model, data) -> None:
-        self.n += 1
-        if self.n % self.every:
-            return
-        self.r.update_scene(data, self.cam)
-        img = self.r.render().copy()
-        if self.inset is not None:
-            small = cv2.resize(self.inset, (213, 160))
-            img[8 : 8 + 160, 640 - 221 : 640 - 8] = small
-        self.frames.append(img)
-
-    def close(self) -> None:
-        self.r.close()
 
 
 def _collision_counter(model: mujoco.MjModel):
@@ -103,11 +76,13 @@ class World:
 
 
 def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
-                record: bool = False, options: SceneOptions | None = None,
-                perception_factory=None, world: World | None = None) -> dict:  # fmt: skip
+                video: EpisodeVideo | None = None, options: SceneOptions | None = None,
+                perception_factory=None, world: World | None = None,
+                label: str = "") -> dict:  # fmt: skip
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
     perception (tests inject failures this way). With a ``world`` the scene is randomized in
-    place instead of being rebuilt."""
+    place instead of being rebuilt; with a ``video`` (of the world's model) its frames are
+    added, captioned ``label``."""
 
     rng = np.random.default_rng(seed)
     opts = options or sample_scene(rng, SceneOptions())
@@ -117,12 +92,11 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     if not own:
         world.scene.apply(opts)
     check, collisions = _collision_counter(model)
-    recorder = Recorder(model) if record else None
 
     def on_step(m, d):
         check(m, d)
-        if recorder is not None:
-            recorder(m, d)
+        if video is not None:
+            video.on_step(m, d)
 
     robot = MujocoRobot(model, data, on_step=on_step)
     renderer = world.renderer
@@ -142,6 +116,8 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     observe = world.observe
     policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q,
                          PolicyConfig(window_s=window))  # fmt: skip
+    if video is not None:
+        video.start_episode(label or f"seed {seed}", policy, data, ev_cam, opts.cube_size)
     t0_wall, t0_sim = time.perf_counter(), data.time
     result = policy.run()
     wall, sim = time.perf_counter() - t0_wall, data.time - t0_sim
@@ -153,11 +129,8 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
            "tracking_rms_mm": result.tracking_rms_mm,
            "max_joint_step_rad": result.max_joint_step_rad,
            "attempts": result.attempts, "final_q": robot.joint_positions().tolist()}  # fmt: skip
-    if recorder is not None:
-        if getattr(policy, "last_counts", None) is not None:
-            recorder.inset = annotate(policy.last_counts, policy.last_detection)
-        out["_frames"] = recorder.frames
-        recorder.close()
+    if video is not None:
+        video.end_episode(success, out["reason"])
     if own:
         world.close()
     return out

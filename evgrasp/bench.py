@@ -165,8 +165,15 @@ def _bench_reconstruct(args: argparse.Namespace) -> dict:
     return bench_reconstruct(args)
 
 
+def _bench_demo(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_demo import bench_demo
+
+    return bench_demo(args)
+
+
 TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env,
-           "dataset": _bench_dataset, "reconstruct": _bench_reconstruct}  # fmt: skip
+           "dataset": _bench_dataset, "reconstruct": _bench_reconstruct,
+           "demo": _bench_demo}  # fmt: skip
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import cv2
 import numpy as np
 
 from evgrasp.controllers.ik_controller import IKController
@@ -19,21 +18,7 @@ from evgrasp.core.errors import UsageError
 from evgrasp.core.files import log
 from evgrasp.core.progress import Progress
 from evgrasp.envs.episode import World, run_episode
-
-
-def write_video(path: str, frames: list[np.ndarray], fps: int = 25) -> None:
-    from evgrasp.core.files import atomic_path
-
-    if not frames:
-        return
-    h, w = frames[0].shape[:2]
-    with atomic_path(path, ".mp4") as tmp:
-        vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-        if not vw.isOpened():
-            raise OSError(f"cannot open a video writer for {path}")
-        for f in frames:
-            vw.write(f[..., ::-1])
-        vw.release()
+from evgrasp.envs.video import EpisodeVideo
 
 
 def cmd_demo(args: argparse.Namespace) -> dict:
@@ -41,18 +26,23 @@ def cmd_demo(args: argparse.Namespace) -> dict:
         raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
     ik = IKController()
     world = World()
-    results, frames = [], []
+    video = EpisodeVideo(args.video, world.model) if args.video else None
+    results = []
     t0 = time.perf_counter()
-    with Progress(args.episodes, "demo", enabled=not args.quiet) as bar:
-        for k in range(args.episodes):
-            r = run_episode(args.seed + k, args.oracle, args.accumulate, ik, world=world,
-                            record=bool(args.video) and k < args.video_episodes)  # fmt: skip
-            frames += r.pop("_frames", [])
-            results.append(r)
-            bar.update(1)
-    world.close()
-    if args.video:
-        write_video(args.video, frames)
+    try:
+        with Progress(args.episodes, "demo", enabled=not args.quiet) as bar:
+            for k in range(args.episodes):
+                seed = args.seed + k
+                label = f"episode {k + 1}/{args.episodes}   seed {seed}"
+                v = video if k < args.video_episodes else None
+                r = run_episode(seed, args.oracle, args.accumulate, ik, world=world, video=v,
+                                label=label)  # fmt: skip
+                results.append(r)
+                bar.update(1)
+    finally:
+        if video is not None:
+            video.close()
+        world.close()
     succ = sum(r["success"] for r in results)
     out = {
         "episodes": len(results),

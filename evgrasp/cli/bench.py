@@ -1,4 +1,4 @@
-"""``evgrasp bench emulator|io|env|dataset|reconstruct``: benchmarks, numbers as JSON."""
+"""``evgrasp bench emulator|io|env|dataset|reconstruct|demo``: benchmarks, numbers as JSON."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import argparse
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and report its numbers")
-    p.add_argument("target", choices=["emulator", "env", "io", "dataset", "reconstruct"])
+    p.add_argument("target", choices=["emulator", "env", "io", "dataset", "reconstruct", "demo"])
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)
     p.add_argument("--steps", type=int, default=2000, help="state-mode steps (env)")
@@ -20,6 +20,7 @@ def register(sub) -> None:
     p.add_argument("--large-events", type=int, default=1_000_000_000,
                    help="events of the streamed large file (io; 0 skips it)")  # fmt: skip
     p.add_argument("--samples", type=int, default=96, help="dataset samples (dataset)")
+    p.add_argument("--demo-episodes", type=int, default=3, help="demo episodes (demo)")
     p.add_argument("--episodes", type=int, default=200,
                    help="evaluate episodes with 2 workers (dataset; 0 skips)")  # fmt: skip
     p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")
