@@ -22,5 +22,6 @@ def register_envs() -> None:
     register(
         id=ENV_ID,
         entry_point="evgrasp.envs.grasp_env:TransparentCubeGraspEnv",
+        vector_entry_point="evgrasp.envs.vector:BatchedVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )

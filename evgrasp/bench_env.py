@@ -57,6 +57,8 @@ def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "sta
     # Workers are spawned, not forked: a fork of a process that already rendered (EGL / Mesa
     # threads) can deadlock in the child.
     kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
+    if mode == "batched":  # evgrasp's BatchedVectorEnv: 2 workers, n_envs / 2 each
+        mode, kwargs = "vector_entry_point", {"workers": 2}
     envs = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode=obs_mode,
                         **kwargs)  # fmt: skip
     try:
@@ -112,6 +114,12 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(vector_sync_2_steps_per_s=sync, vector_async_2_steps_per_s=asyn,
                async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: 2 envs sync {sync:.0f} steps/s, async {asyn:.0f} ({asyn / sync:.2f}x)")
+    # Batched: 2 workers stepping 8 environments (4 each) on one message per worker.
+    sync = _vector_steps_per_s("sync", 8, n // 8)
+    batched = _vector_steps_per_s("batched", 8, n // 8)
+    out.update(vector_sync_8_steps_per_s=sync, vector_batched_8_steps_per_s=batched,
+               batched_speedup_2_workers=batched / sync)  # fmt: skip
+    log(f"bench: 8 envs sync {sync:.0f} steps/s, batched {batched:.0f} ({batched / sync:.2f}x)")
     # Events mode: steps cost ~30-80 ms, so the pipes' overhead no longer dominates.
     n_ev = max(4, args.event_steps // 2)
     sync = _vector_steps_per_s("sync", 2, n_ev, "events")
@@ -119,4 +127,9 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(events_vector_sync_2_steps_per_s=sync, events_vector_async_2_steps_per_s=asyn,
                events_async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: events 2 envs sync {sync:.1f} steps/s, async {asyn:.1f} ({asyn / sync:.2f}x)")
+    sync = _vector_steps_per_s("sync", 4, n_ev, "events")
+    batched = _vector_steps_per_s("batched", 4, n_ev, "events")
+    out.update(events_vector_sync_4_steps_per_s=sync, events_vector_batched_4_steps_per_s=batched,
+               events_batched_speedup_2_workers=batched / sync)  # fmt: skip
+    log(f"bench: events 4 envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
     return out

@@ -225,3 +225,34 @@ def test_scripted_policy_grasps_through_the_env_api():
     assert result["success"], result
     assert result["position_error_mm"] < 3.0
     assert result["steps"] < MAX_EPISODE_STEPS
+
+
+def test_batched_vector_env_matches_sync_with_autoreset():
+    """Two workers of two environments each behave like SyncVectorEnv (next-step autoreset)."""
+
+    def make():
+        return gym.make(ENV_ID, obs_mode="state", max_episode_steps=6)
+
+    sync = gym.vector.SyncVectorEnv([make] * 4)
+    batched = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point",
+                           workers=2, obs_mode="state", max_episode_steps=6)  # fmt: skip
+    try:
+        assert batched.observation_space == sync.observation_space
+        assert batched.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
+        oa, _ = sync.reset(seed=5)
+        ob, info = batched.reset(seed=5)
+        assert info["_is_success"].all() and info["contact_phase"].shape == (4,)
+        actions = np.random.default_rng(0).uniform(-1, 1, (14, 4, 7)).astype(np.float32)
+        truncated_seen = False
+        for a in actions:
+            for k in oa:
+                np.testing.assert_allclose(oa[k], ob[k], rtol=0, atol=1e-6, err_msg=k)
+            oa, ra, ta, ua, _ = sync.step(a)
+            ob, rb, tb, ub, _ = batched.step(a)
+            np.testing.assert_allclose(ra, rb, atol=1e-9)
+            assert np.array_equal(ta, tb) and np.array_equal(ua, ub)
+            truncated_seen |= bool(ub.any())
+        assert truncated_seen  # the time limit ended episodes and both reset them alike
+    finally:
+        sync.close()
+        batched.close()
