@@ -40,11 +40,13 @@ class EventWindow:
         self._sum = np.zeros(2 * shape[0] * shape[1], dtype=np.int64)
         h, w = shape[0] // self.factor, shape[1] // self.factor
         self._binned = np.zeros((2, h, w), dtype=np.int64)
+        self._native_events = 0  # events held at native resolution (0: skip pooling them)
 
     def clear(self) -> None:
         self._chunks.clear()
         self._sum[:] = 0
         self._binned[:] = 0
+        self._native_events = 0
 
     def add(self, events: np.ndarray, t_end: float) -> None:
         """Add the events of the step ending at ``t_end`` [s]; drop steps older than the window."""
@@ -53,6 +55,7 @@ class EventWindow:
         flat = (1 - events["p"].astype(np.int64)) * (h * w) + events["y"].astype(np.int64) * w
         flat += events["x"]
         np.add.at(self._sum, flat, 1)
+        self._native_events += flat.size
         self._push(t_end, flat, False)
 
     def add_binned(self, counts: np.ndarray, t_end: float) -> None:
@@ -69,13 +72,17 @@ class EventWindow:
                 self._binned -= old
             else:
                 np.subtract.at(self._sum, old, 1)
+                self._native_events -= old.size
 
     def counts(self) -> np.ndarray:
         """ON and OFF counts, shape (2, H / factor, W / factor), uint16 (saturating)."""
         h, w = self.shape
-        c = self._sum.reshape(2, h, w)
-        if self.factor > 1:
-            f = self.factor
-            c = c.reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
-        c = c + self._binned
+        if self._native_events == 0:  # only binned steps in the window (a still arm)
+            c = self._binned
+        else:
+            c = self._sum.reshape(2, h, w)
+            if self.factor > 1:
+                f = self.factor
+                c = c.reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
+            c = c + self._binned
         return np.minimum(c, np.iinfo(np.uint16).max).astype(np.uint16)

@@ -306,10 +306,18 @@ class TransparentCubeGraspEnv(gym.Env):
         # Let the cube sink into the soft sponge contact (0.6 s: then it creeps < 1 um per
         # step), so that a still arm gives a truly static scene.
         mujoco.mj_step(self.model, self.data, nstep=300)
-        self._t0 = self.data.time
         self.ik.reset(self.data.qpos[self._qa])
         self._q_cmd = self.data.qpos[self._qa].copy()
         self._T_target = self.ik.tcp_pose()
+        # Hold through the controller for 0.2 s, so that the first steps of a still policy
+        # find the arm at rest (it settles by ~0.3 mrad on the servo's first commands).
+        hold = np.zeros(7)
+        hold[6] = -1.0
+        for _ in range(10):
+            q = self._joint_goal(hold)
+            self.robot.servo_ramp(q, self._n_sub)
+            self._q_cmd = q
+        self._t0 = self.data.time
         self._held_steps = 0
         self._ik_ok = True
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63)))
