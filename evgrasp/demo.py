@@ -34,7 +34,7 @@ def cmd_demo(args: argparse.Namespace) -> dict:
             for k in range(args.episodes):
                 seed = args.seed + k
                 label = f"episode {k + 1}/{args.episodes}   seed {seed}"
-                v = video if k < args.video_episodes else None
+                v = video if args.video_episodes is None or k < args.video_episodes else None
                 r = run_episode(seed, args.oracle, args.accumulate, ik, world=world, video=v,
                                 label=label)  # fmt: skip
                 results.append(r)
