@@ -87,4 +87,8 @@ def test_demo_cli_json_and_video(tmp_path) -> None:
     assert r["successes"] == 1
     cap = cv2.VideoCapture(str(video))
     ok, frame = cap.read()
-    assert ok and frame.shape == (480, 640, 3) and cap.get(cv2.CAP_PROP_FRAME_COUNT) > 100
+    from evgrasp.envs.video import CAPTION_H, PANEL
+
+    # The composite: external view | event frame | depth, over a caption band.
+    shape = (PANEL[0] + CAPTION_H, 3 * PANEL[1], 3)
+    assert ok and frame.shape == shape and cap.get(cv2.CAP_PROP_FRAME_COUNT) > 100

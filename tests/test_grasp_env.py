@@ -146,8 +146,12 @@ def test_binned_still_path_keeps_the_emulators_statistics():
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
-def test_vector_envs_run_4_envs_for_100_steps(mode):
-    envs = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode=mode, obs_mode="state")
+def test_vector_envs_run_4_envs_for_100_steps(mode, tmp_path, monkeypatch):
+    # Async workers are spawned (a fork of this process, which has rendered, can deadlock in
+    # Mesa), from a folder outside the checkout (whose evgrasp/ would shadow the package).
+    monkeypatch.chdir(tmp_path)
+    kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
+    envs = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode=mode, obs_mode="state", **kwargs)
     try:
         obs, _ = envs.reset(seed=0)
         assert obs["cube_pose"].shape == (4, 7)
@@ -227,8 +231,9 @@ def test_scripted_policy_grasps_through_the_env_api():
     assert result["steps"] < MAX_EPISODE_STEPS
 
 
-def test_batched_vector_env_matches_sync_with_autoreset():
+def test_batched_vector_env_matches_sync_with_autoreset(tmp_path, monkeypatch):
     """Two workers of two environments each behave like SyncVectorEnv (next-step autoreset)."""
+    monkeypatch.chdir(tmp_path)  # spawned workers: outside the checkout
 
     def make():
         return gym.make(ENV_ID, obs_mode="state", max_episode_steps=6)
