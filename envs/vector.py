@@ -132,7 +132,7 @@ class BatchedVectorEnv(VectorEnv):
             for k, v in saved.items():
                 os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
         self._conns[0].send(("spaces", None))
-        obs_space, act_space, metadata = self._conns[0].recv()
+        obs_space, act_space, metadata = self._recv(self._conns[0])
         self.single_observation_space, self.single_action_space = obs_space, act_space
         self.observation_space = batch_space(obs_space, num_envs)
         self.action_space = batch_space(act_space, num_envs)
@@ -140,7 +140,15 @@ class BatchedVectorEnv(VectorEnv):
         self.closed = False
 
     def _gather(self) -> list:
-        return [conn.recv() for conn in self._conns]
+        return [self._recv(conn) for conn in self._conns]
+
+    def _recv(self, conn):
+        try:
+            return conn.recv()
+        except (EOFError, ConnectionResetError, BrokenPipeError):
+            raise EnvError(
+                "a vector-env worker process died (its error is printed above)"
+            ) from None
 
     @staticmethod
     def _concat(parts: list[dict]) -> dict[str, np.ndarray]:
