@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import os
 from typing import Any
 
 import gymnasium as gym
@@ -24,10 +23,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from evgrasp.core.workers import worker_env
 from evgrasp.envs.errors import EnvError
 from evgrasp.envs.registration import ENV_ID
-
-_WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
 def _worker(conn, count: int, kwargs: dict) -> None:
@@ -117,9 +115,9 @@ class BatchedVectorEnv(VectorEnv):
         self.num_envs, self.workers = num_envs, workers
         self._per = num_envs // workers
         ctx = mp.get_context("spawn")  # a fork of a process that rendered can deadlock in Mesa
-        saved = {k: os.environ.get(k) for k in _WORKER_ENV}
-        os.environ.update(_WORKER_ENV)  # spawned workers inherit it
-        try:
+        # BLAS on one thread per worker; rendering keeps llvmpipe's threads (events mode
+        # renders every moving step, and two render threads per worker measured faster).
+        with worker_env(render_threads=True):
             self._conns, self._procs = [], []
             for _ in range(workers):
                 parent, child = ctx.Pipe()
@@ -128,9 +126,6 @@ class BatchedVectorEnv(VectorEnv):
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(p)
-        finally:
-            for k, v in saved.items():
-                os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
         self._conns[0].send(("spaces", None))
         obs_space, act_space, metadata = self._recv(self._conns[0])
         self.single_observation_space, self.single_action_space = obs_space, act_space

@@ -36,7 +36,7 @@ def bench_dataset(args: argparse.Namespace) -> dict:
             if executor == "ray":  # a running instance, as on a cluster (start-up reported)
                 import ray
 
-                from evgrasp.datasets.executors import worker_env
+                from evgrasp.core.workers import worker_env
 
                 t0 = time.perf_counter()
                 with worker_env():

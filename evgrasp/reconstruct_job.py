@@ -27,6 +27,9 @@ from evgrasp.core.errors import UsageError
 from evgrasp.core.files import atomic_path, log, write_png
 from evgrasp.core.progress import Progress
 
+METHODS = ("estimator", "estimator_flat", "accumulation", "curve_inversion")
+"""The methods ``--sim`` scores (see the module docstring)."""
+
 
 def _floats(text: str, name: str) -> list[float]:
     try:
@@ -143,7 +146,7 @@ def run_sim(args: argparse.Namespace, preset) -> dict:
     from evgrasp.perception.events import EventEmulator
     from evgrasp.perception.events.cli import load_surface_png
     from evgrasp.perception.reconstruct import baselines
-    from evgrasp.perception.reconstruct.metrics import scores
+    from evgrasp.perception.reconstruct.metrics import affine_fit, scores
     from evgrasp.perception.reconstruct.reconstruction import flat_field_gain, reconstruct_counts
 
     if not args.images:
@@ -194,9 +197,8 @@ def run_sim(args: argparse.Namespace, preset) -> dict:
                         }
                     )
                     if out_dir is not None and lux == luxes[0] and d == max(durations):
-                        grid = np.concatenate(
-                            [truth, _fit(acc[0], truth), _fit(ours.reflectance, truth)], axis=1
-                        )
+                        shown = [affine_fit(x, truth) for x in (acc[0], ours.reflectance)]
+                        grid = np.concatenate([truth, *shown], axis=1)
                         write_png(
                             out_dir / f"grid_{path.stem}.png",
                             np.round(np.clip(grid, 0, 1) * 255).astype(np.uint8),
@@ -222,15 +224,6 @@ def run_sim(args: argparse.Namespace, preset) -> dict:
                 f"{s['estimator_flat']['psnr_db']:.2f}"
             )
     return result
-
-
-METHODS = ("estimator", "estimator_flat", "accumulation", "curve_inversion")
-
-
-def _fit(x: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    from evgrasp.perception.reconstruct.metrics import affine_fit
-
-    return affine_fit(x, truth)
 
 
 def _summary(rows: list[dict], luxes, durations) -> dict:

@@ -57,7 +57,7 @@ def test_two_workers_give_byte_identical_shards(reference, tmp_path) -> None:
 def test_ray_executor_gives_the_same_samples(reference, tmp_path, monkeypatch) -> None:
     ray = pytest.importorskip("ray")
     monkeypatch.chdir(tmp_path)  # Ray workers start in the driver's folder: not the checkout
-    from evgrasp.datasets.executors import worker_env
+    from evgrasp.core.workers import worker_env
 
     with worker_env():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -6,8 +6,8 @@ the only writer of shared state such as a manifest). The same ``fn`` runs in bot
 
 * ``local``: ``spawn``-started worker processes (a fork of a process that already rendered can
   deadlock in Mesa); each worker limits Mesa's llvmpipe and BLAS to one thread
-  (:data:`WORKER_ENV`), so that W workers use W cores. A worker that dies breaks the pool:
-  the run stops with an error, and a rerun redoes what was not complete.
+  (:func:`evgrasp.core.workers.worker_env`), so that W workers use W cores. A worker that
+  dies breaks the pool: the run stops with an error, and a rerun redoes what was not complete.
 * ``ray``: one Ray task per entry, retried on worker loss (``max_retries``); ``ray.init``
   connects to ``address`` (``ray start --head`` on a cluster), or starts a local instance with
   ``workers`` CPUs when None.
@@ -15,39 +15,17 @@ the only writer of shared state such as a manifest). The same ``fn`` runs in bot
 
 from __future__ import annotations
 
-import contextlib
-import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
 from evgrasp.core.errors import UsageError
+from evgrasp.core.workers import worker_env
 from evgrasp.datasets.errors import DatasetError
 
 EXECUTORS = ("local", "ray")
 RAY_RETRIES = 3
-
-
-WORKER_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "MKL_NUM_THREADS": "1"}  # fmt: skip
-"""Environment of worker processes: one thread each for Mesa's llvmpipe and the BLAS
-libraries, so that W workers use W cores (not W times the machine)."""
-
-
-@contextlib.contextmanager
-def worker_env():
-    """:data:`WORKER_ENV` in ``os.environ`` while workers start (they inherit it)."""
-    saved = {k: os.environ.get(k) for k in WORKER_ENV}
-    os.environ.update(WORKER_ENV)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def run_tasks(

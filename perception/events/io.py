@@ -343,9 +343,7 @@ def _iter_bag(p: Path, chunk: int, width, height, topic, info_out) -> Iterator[n
     info = EventFileInfo(str(p), "rosbag", *(given or (0, 0)), {"topic": bag.stream.name,
                          "message": bag.stream.type, "ros": "2" if bag.ros2 else "1"})  # fmt: skip
     info.streams = bag.streams
-    info.geometry_inferred = True  # until the first message says it (or the caller did)
-    if given:
-        info.geometry_inferred = False
+    info.geometry_inferred = given is None  # until the first message says it
     if info_out is not None:
         info_out.append(info)
 

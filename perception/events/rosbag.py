@@ -211,11 +211,10 @@ def _packet_message(store, ev: np.ndarray, width: int, height: int, seq: int, en
     from evgrasp.perception.events import evt3
 
     t0 = int(ev["t"][0])
+    time_base = t0 * 1000  # [ns]
     if encoding == "evt3":
         payload = evt3.encode(ev, 0 if prev_high is None else prev_high).view(np.uint8)
-        time_base = t0 * 1000
     else:
-        time_base = t0 * 1000
         w = ((ev["t"] - t0) * 1000).astype(np.uint64)
         w |= ev["x"].astype(np.uint64) << np.uint64(32)
         w |= (ev["y"].astype(np.uint64) & np.uint64(0x7FFF)) << np.uint64(48)
