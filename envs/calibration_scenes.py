@@ -21,9 +21,10 @@ import mujoco
 import numpy as np
 
 from evgrasp.assets.models import compile_spec
+from evgrasp.core.surface import print_reflectance
 from evgrasp.envs.cameras import MJ_TO_CV, camera_intrinsics
 from evgrasp.envs.errors import SceneError
-from evgrasp.envs.experiment_scenes import INK_BLACK, PAPER_WHITE, add_event_camera
+from evgrasp.envs.experiment_scenes import add_event_camera
 from evgrasp.perception.board_detection import Board
 
 
@@ -31,11 +32,12 @@ def board_texture(board: Board, px_per_square: int = 64) -> np.ndarray:
     """The print of ``board`` (black ink squares on white paper, one-square margin), rows
     along -y of the board frame. Shape (H, W, 3) uint8."""
     nx, ny = board.squares[0] + 2, board.squares[1] + 2
-    cells = np.full((ny, nx), PAPER_WHITE)
+    values = np.ones((ny, nx))  # print values: 1 bare paper, 0 full ink
     for j in range(board.squares[1]):
         for i in range(board.squares[0]):
             if (i + j) % 2 == 0:
-                cells[ny - 2 - j, 1 + i] = INK_BLACK
+                values[ny - 2 - j, 1 + i] = 0.0
+    cells = print_reflectance(values)
     img = np.kron(cells, np.ones((px_per_square, px_per_square)))
     return np.round(np.repeat(img[..., None], 3, axis=2) * 255).astype(np.uint8)
 

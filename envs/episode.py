@@ -78,7 +78,7 @@ class World:
 def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
                 video: EpisodeVideo | None = None, options: SceneOptions | None = None,
                 perception_factory=None, world: World | None = None,
-                label: str = "") -> dict:  # fmt: skip
+                label: str = "", preset="evk1-vga") -> dict:  # fmt: skip
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
     perception (tests inject failures this way). With a ``world`` the scene is randomized in
     place instead of being rebuilt; with a ``video`` (of the world's model) its frames are
@@ -100,7 +100,7 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
 
     robot = MujocoRobot(model, data, on_step=on_step)
     renderer = world.renderer
-    em = EventEmulator(seed=int(rng.integers(2**31)))
+    em = EventEmulator(preset, seed=int(rng.integers(2**31)))
     events = MujocoEventSource(robot, em, renderer)
     depth = MujocoDepthSource(robot, renderer, rng)
     ev_cam = mounted_camera(model, "event_camera", em.preset.camera)

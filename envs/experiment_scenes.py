@@ -16,6 +16,7 @@ import numpy as np
 
 from evgrasp.assets import asset_path
 from evgrasp.assets.models import compile_spec, world_spec
+from evgrasp.core import surface
 from evgrasp.envs.errors import SceneError
 from evgrasp.envs.scene import TRANSPARENT_GROUP, SceneOptions, build_spec
 
@@ -23,9 +24,9 @@ CAMERA_HEIGHT = 0.35
 """Height of the overhead event camera above the table for the printed-sheet scenes, [m]."""
 SHEET_SIZE = (0.50, 0.40)
 """Printed sheet / plate extent (x, y) in [m]; larger than the camera's view at 0.35 m."""
-PAPER_WHITE = 0.85
-"""Reflectance of white office paper."""
-INK_BLACK = 0.04
+PAPER_WHITE = surface.PAPER_WHITE
+"""Reflectance of white office paper (:mod:`evgrasp.core.surface`)."""
+INK_BLACK = surface.INK_FLOOR
 """Reflectance of full black ink (and of the black plastic plate)."""
 
 
@@ -123,9 +124,9 @@ def _raster(rects_values, background: tuple[float, float, float], px_per_m: int 
 
 
 def gray_reflectance(gray: np.ndarray) -> np.ndarray:
-    """Reflectance of a printed gray value (0 = full black ink, 255 = bare paper)."""
-    g = np.asarray(gray, dtype=float)
-    return INK_BLACK + (PAPER_WHITE - INK_BLACK) * g / 255.0
+    """Reflectance of a printed (sRGB) gray value, 0 = full black ink, 255 = bare paper
+    (:func:`evgrasp.core.surface.print_reflectance`)."""
+    return surface.print_reflectance(np.asarray(gray, dtype=float) / 255.0).astype(float)
 
 
 def gray_patch_scene(grays: list[int]) -> mujoco.MjModel:

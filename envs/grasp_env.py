@@ -97,6 +97,8 @@ class GraspEnvConfig:
         success_height: Lift that counts as success.
         success_hold_s: How long the lift must be held.
         sensor_seed: Seed of the event sensor's fixed pixel mismatch (one physical camera).
+        preset: Event sensor preset: a built-in name or a preset ``.toml`` file
+            (``evgrasp sensor fit`` writes one for your camera).
         cube_size: Cube edge length.
     """
 
@@ -119,6 +121,7 @@ class GraspEnvConfig:
     success_height: float = 0.1
     success_hold_s: float = 1.0
     sensor_seed: int = 0
+    preset: str = "evk1-vga"
     cube_size: float = 0.05
 
     def validate(self) -> None:
@@ -210,7 +213,7 @@ class TransparentCubeGraspEnv(gym.Env):
         if cfg.obs_mode == "events":
             from evgrasp.perception.events import EventEmulator
 
-            self.emulator = EventEmulator(seed=cfg.sensor_seed)
+            self.emulator = EventEmulator(cfg.preset, seed=cfg.sensor_seed)
             p = self.emulator.preset
             factor = pool_factor((p.width, p.height), cfg.event_size)
             self._window = EventWindow((p.height, p.width), cfg.window_s, factor)
@@ -259,7 +262,11 @@ class TransparentCubeGraspEnv(gym.Env):
         from evgrasp.envs.cameras import mounted_camera
         from evgrasp.perception.events import get_preset
 
-        p = self.emulator.preset if self.config.obs_mode == "events" else get_preset("evk1-vga")
+        p = (
+            self.emulator.preset
+            if self.config.obs_mode == "events"
+            else get_preset(self.config.preset)
+        )
         w, h = self.config.event_size
         event = mounted_camera(self.model, "event_camera", p.camera.resized(w, h))
         dw, dh = self.config.depth_size
@@ -420,16 +427,11 @@ class TransparentCubeGraspEnv(gym.Env):
             self._render_depth()
             self._qpos_seen = self.data.qpos.copy()
         elif self._window.factor > 1:
-            # Still, binned output: each bin's counts are Poisson at the sum of its pixels'
-            # mean rates (superposition of many pixels); no per-pixel events needed.
+            # Still, binned output: noise counts per bin are Poisson (superposition), leak
+            # events periodic per pixel (BinnedStill); no per-pixel events needed.
             if self._binned_rates is None:
-                self._binned_rates = self.emulator.binned_static_rates(
-                    self._radiance, self._window.factor
-                )
-                self._t_binned = self.emulator.t
-            dt = t - self._t_binned
-            self._t_binned = t
-            self._window.add_binned(self.emulator.rng.poisson(self._binned_rates * dt), t)
+                self._binned_rates = self.emulator.binned_still(self._radiance, self._window.factor)
+            self._window.add_binned(self._binned_rates.step(t), t)
             return
         else:
             duration = t - self.emulator.t

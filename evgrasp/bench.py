@@ -171,9 +171,15 @@ def _bench_demo(args: argparse.Namespace) -> dict:
     return bench_demo(args)
 
 
+def _bench_sensor(args: argparse.Namespace) -> dict:
+    from evgrasp.bench_sensor import bench_sensor
+
+    return bench_sensor(args)
+
+
 TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env,
            "dataset": _bench_dataset, "reconstruct": _bench_reconstruct,
-           "demo": _bench_demo}  # fmt: skip
+           "demo": _bench_demo, "sensor": _bench_sensor}  # fmt: skip
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:

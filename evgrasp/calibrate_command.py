@@ -35,12 +35,14 @@ from evgrasp.perception.events import get_preset
 def cmd_calibrate(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
     board = Board((args.squares_x, args.squares_y), args.square_size)
+    preset = get_preset(getattr(args, "preset", "evk1-vga"))
+    beta = preset.pixel.noise_exponent
     if args.hand_eye:
         from evgrasp.calibration_hand_eye import run_hand_eye_sim
 
         if not args.sim:
             raise PerceptionError("hand-eye calibration is available with --sim")
-        intr, source, rms = truth_intrinsics(get_preset("evk1-vga")), "ground truth", None
+        intr, source, rms = truth_intrinsics(preset), "ground truth", None
         if args.out and Path(args.out).exists():
             # The real workflow: intrinsics first (this file), then hand-eye added to it.
             intr, w, h, _ = read_opencv_yaml(args.out)
@@ -48,7 +50,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
                 raise PerceptionError(f"{args.out} is for a {w}x{h} camera, the sim is 640x480")
             source, rms = args.out, read_rms(args.out)
         result = run_hand_eye_sim(args.poses or 12, args.seed, args.accumulate, quiet=args.quiet,
-                                  intrinsics=intr)  # fmt: skip
+                                  intrinsics=intr, preset=preset)  # fmt: skip
         result["intrinsics_from"] = source
         if args.out:
             write_opencv_yaml(args.out, intr, 640, 480, rms,
@@ -64,14 +66,14 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
             raw_dir.mkdir(parents=True, exist_ok=True)
         frames, flat, truth = simulate_intrinsic_captures(
             args.poses or 50, args.seed, args.accumulate, board,
-            raw_dir, quiet=args.quiet, flat_seconds=args.flat_seconds,
+            raw_dir, quiet=args.quiet, flat_seconds=args.flat_seconds, preset=preset,
         )  # fmt: skip
         durations = [args.accumulate] * len(frames)
         if raw_dir is not None:  # the round trip: calibrate from the written RAW files
             frames, _, durations = frames_from_recordings(frames)
         flat = None if args.no_flat else flat
         result = calibrate_frames(frames, flat, board, (640, 480), truth, durations,
-                                  quiet=args.quiet)  # fmt: skip
+                                  quiet=args.quiet, beta=beta)  # fmt: skip
     else:
         if not args.recordings:
             raise PerceptionError("give --sim or --recordings DIR_OR_FILES")
@@ -80,7 +82,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         flat = _flat_from_recordings(args.flat_dark, args.flat_bright, (w, h))
         try:
             result = calibrate_frames(frames, flat, board, (w, h), None, durations,
-                                      quiet=args.quiet)  # fmt: skip
+                                      quiet=args.quiet, beta=beta)  # fmt: skip
         except PerceptionError as exc:
             found = detect_views(frames, board, "extra", fit=False)
             missing = [p.name for p, d in zip(paths, found, strict=True)

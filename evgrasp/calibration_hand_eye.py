@@ -70,7 +70,7 @@ def _camera_targets(rng: np.random.Generator, n: int) -> list[np.ndarray]:
 
 
 def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
-                     intrinsics: CameraModel | None = None) -> dict:  # fmt: skip
+                     intrinsics: CameraModel | None = None, preset="evk1-vga") -> dict:  # fmt: skip
     """Simulate ``n`` static views and calibrate camera-to-flange; errors against the model."""
     if n < 3:
         raise UsageError(f"--poses must be >= 3 for hand-eye, got {n}")
@@ -80,7 +80,7 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
     qa = arm_qpos_indices(model)
     T_fc_true = camera_to_flange(model, "event_camera")
     rng = np.random.default_rng(seed)
-    em = EventEmulator(seed=seed)
+    em = EventEmulator(preset, seed=seed)
     intr = intrinsics or truth_intrinsics(em.preset)
     board = HAND_EYE_BOARD
     renderer = SceneRenderer(model)
@@ -112,7 +112,14 @@ def run_hand_eye_sim(n: int, seed: int, accumulate: float, quiet: bool = False,
         renderer.close()
     dark, bright = np.median(np.array(levels), axis=0)
     flat = simulate_flat_field(em, float(dark), float(bright))
-    dets = detect_views(frames, board, "extra", flat, [accumulate] * len(frames))
+    dets = detect_views(
+        frames,
+        board,
+        "extra",
+        flat,
+        [accumulate] * len(frames),
+        beta=em.preset.pixel.noise_exponent,
+    )
     pairs = [(F, board_pose(d, board, intr)) for F, d in zip(flanges, dets, strict=True) if d.found]
     # The 8 x 6 inner-corner grid is symmetric under a half turn: keep one orientation
     # (board x axis pointing along the image x axis).

@@ -63,7 +63,8 @@ def simulate_flat_field(em: EventEmulator, dark: float, bright: float,
 def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Board,
                                 raw_dir: Path | None = None, quiet: bool = False,
                                 events: bool = False,
-                                flat_seconds: float = FLAT_SECONDS):  # fmt: skip
+                                flat_seconds: float = FLAT_SECONDS,
+                                preset="evk1-vga"):  # fmt: skip
     """Count frames of ``n`` random static board views, and a flat field, one sensor.
 
     Returns ``(frames, flat, truth)``. With ``raw_dir`` each view's events are written there as
@@ -76,7 +77,7 @@ def simulate_intrinsic_captures(n: int, seed: int, accumulate: float, board: Boa
     mujoco.mj_forward(model, data)
     renderer = SceneRenderer(model)
     rng = np.random.default_rng(seed)
-    em = EventEmulator(seed=seed)
+    em = EventEmulator(preset, seed=seed)
     frames, levels = [], []
     try:
         with Progress(n, "capture", enabled=not quiet) as bar:
@@ -125,15 +126,17 @@ def _result_dict(res: CalibrationResult, truth: CameraModel | None) -> dict:
 
 def calibrate_frames(frames: list, flat: FlatField | None, board: Board,
                      size: tuple[int, int], truth: CameraModel | None,
-                     durations: list[float] | None = None, quiet: bool = True) -> dict:  # fmt: skip
+                     durations: list[float] | None = None, quiet: bool = True,
+                     beta: float = 1.0) -> dict:  # fmt: skip
     """Detection in all three modes, calibration on the ``extra`` detections, groups.
 
-    ``durations``: accumulation time of each frame [s], needed with a flat field.
+    ``durations``: accumulation time of each frame [s], needed with a flat field. ``beta``: the
+    sensor preset's noise exponent (corner model).
     """
     dets = {m: detect_views(frames, board, m, fit=False) for m in MODES if m != "extra"}
     with Progress(len(frames), "corners", enabled=not quiet) as bar:
         dets["extra"] = detect_views(frames, board, "extra", flat, durations,
-                                     on_view=lambda: bar.update(1))  # fmt: skip
+                                     on_view=lambda: bar.update(1), beta=beta)  # fmt: skip
     rate = {m: sum(d.found for d in dets[m]) / len(frames) for m in MODES}
     res = calibrate_views(dets["extra"], board, size)
     out = _result_dict(res, truth)

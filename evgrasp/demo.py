@@ -24,6 +24,9 @@ from evgrasp.envs.video import EpisodeVideo
 def cmd_demo(args: argparse.Namespace) -> dict:
     if args.episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
+    from evgrasp.perception.events import get_preset
+
+    preset = get_preset(getattr(args, "preset", "evk1-vga"))
     ik = IKController()
     world = World()
     video = EpisodeVideo(args.video, world.model) if args.video else None
@@ -36,7 +39,7 @@ def cmd_demo(args: argparse.Namespace) -> dict:
                 label = f"episode {k + 1}/{args.episodes}   seed {seed}"
                 v = video if args.video_episodes is None or k < args.video_episodes else None
                 r = run_episode(seed, args.oracle, args.accumulate, ik, world=world, video=v,
-                                label=label)  # fmt: skip
+                                label=label, preset=preset)  # fmt: skip
                 results.append(r)
                 bar.update(1)
     finally:

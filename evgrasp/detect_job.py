@@ -37,7 +37,7 @@ from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
 
-DEFAULT_WINDOW_S = 2.0
+DEFAULT_WINDOW_S = 20.0
 """Default accumulation window [s]: the accumulation experiment's contrast peaks at 1-2 s; 2 s
 is the shortest window the detection issue asks to be robust for."""
 
@@ -80,7 +80,8 @@ def _stats(values: list[float]) -> dict:
 
 def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
             calib: str | None = None, save_images: Path | None = None,
-            quiet: bool = False, save_failures_only: bool = False) -> dict:  # fmt: skip
+            quiet: bool = False, save_failures_only: bool = False,
+            preset="evk1-vga") -> dict:  # fmt: skip
     """Randomized trials with a cube, plus ``empty_trials`` scenes without one."""
     from evgrasp.perception.calibration_io import read_opencv_yaml
 
@@ -95,7 +96,7 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
             opts, model, data = scene.options, scene.model, scene.data
             servo_to(model, data, observation_pose(model))
             renderer = SceneRenderer(model)
-            em = EventEmulator(seed=int(rng.integers(2**31)))
+            em = EventEmulator(preset, seed=int(rng.integers(2**31)))
             rad = renderer.radiance(data)
             depth = renderer.depth(data, rng)
             # Timed: static accumulation (fast path) + detection + localisation.
@@ -185,8 +186,11 @@ def cmd_detect(args: argparse.Namespace) -> dict:
     save = Path(args.save_images) if args.save_images else None
     if save is not None:
         save.mkdir(parents=True, exist_ok=True)
+    from evgrasp.perception.events import get_preset
+
     result = run_sim(args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
-                     args.empty_trials, args.calib, save, args.quiet)  # fmt: skip
+                     args.empty_trials, args.calib, save, args.quiet,
+                     preset=get_preset(getattr(args, "preset", "evk1-vga")))  # fmt: skip
     if not args.json:
         pe, ye = result["position_error_mm"], result["yaw_error_deg"]
         print(f"detected {result['detected']}/{result['trials']}; position error median "

@@ -36,6 +36,8 @@ from evgrasp.perception.events.accumulate import binary_frame
 GRAY_LEVELS = (0, 30, 60, 90, 120, 150, 180, 210)
 WINDOWS_S = (0.5, 1.0, 2.0, 10.0, 20.0, 40.0)
 COLOURS = ("red", "green", "blue")
+EXCLUDE_TOP = 0.01
+"""S_s leaves out each region's busiest 1 % of pixels (hot and large-dark-leak pixels)."""
 
 
 @dataclass
@@ -85,8 +87,8 @@ def _sheet_rect(model, rect):
     return (c[0] + x0, c[1] + y0, c[0] + x1, c[1] + y1)
 
 
-def _counts(radiance: np.ndarray, duration: float, seed: int) -> np.ndarray:
-    em = EventEmulator(seed=seed)
+def _counts(radiance: np.ndarray, duration: float, seed: int, preset) -> np.ndarray:
+    em = EventEmulator(preset, seed=seed)
     em.reset(radiance)
     return em.accumulate_static(radiance, duration)
 
@@ -158,19 +160,26 @@ def _frame_png(counts: np.ndarray) -> np.ndarray:
     return 255 - binary_frame(counts)  # events black on white, as the thesis prints them
 
 
-def run_sensitivity(out: Path, seed: int, trials: int, duration: float = 10.0) -> ExperimentResult:
+def run_sensitivity(
+    out: Path, seed: int, trials: int, duration: float = 10.0, preset="evk1-vga"
+) -> ExperimentResult:
     model = xs.gray_patch_scene(list(GRAY_LEVELS))
     data, radiance = _render(model)
-    em = EventEmulator(seed=seed)
+    em = EventEmulator(preset, seed=seed)
     rects = xs.patch_layout(len(GRAY_LEVELS))
     masks = [_project_rect(em, model, data, _sheet_rect(model, r)) for r in rects]
     per_trial = []
     for k in range(trials):
-        counts = _counts(radiance, duration, seed + k)
-        per_trial.append([static_sensitivity(counts, m, duration).per_pixel for m in masks])
+        counts = _counts(radiance, duration, seed + k, preset)
+        per_trial.append(
+            [
+                static_sensitivity(counts, m, duration, exclude_top=EXCLUDE_TOP).per_pixel
+                for m in masks
+            ]
+        )
         if k == 0:
             write_png(out / "sensitivity_frame_10s.png", _frame_png(counts))
-            short = _counts(radiance, 0.3, seed + 1000)
+            short = _counts(radiance, 0.3, seed + 1000, preset)
             write_png(out / "sensitivity_frame_0.3s.png", _frame_png(short))
     s = np.array(per_trial)
     mean = s.mean(axis=0)
@@ -199,8 +208,10 @@ def run_sensitivity(out: Path, seed: int, trials: int, duration: float = 10.0) -
     return ExperimentResult("sensitivity", table, files, checks)
 
 
-def run_color(out: Path, seed: int, trials: int, duration: float = 10.0) -> ExperimentResult:
-    em = EventEmulator(seed=seed)
+def run_color(
+    out: Path, seed: int, trials: int, duration: float = 10.0, preset="evk1-vga"
+) -> ExperimentResult:
+    em = EventEmulator(preset, seed=seed)
     h, w = em.shape
     centre = np.zeros((h, w), bool)
     centre[h // 2 - 100 : h // 2 + 100, w // 2 - 100 : w // 2 + 100] = True
@@ -210,8 +221,10 @@ def run_color(out: Path, seed: int, trials: int, duration: float = 10.0) -> Expe
         _, radiance = _render(xs.colour_paper_scene(c))
         values[name] = []
         for k in range(trials):
-            counts = _counts(radiance, duration, seed + 10 * k + c)
-            values[name].append(static_sensitivity(counts, centre, duration).per_pixel)
+            counts = _counts(radiance, duration, seed + 10 * k + c, preset)
+            values[name].append(
+                static_sensitivity(counts, centre, duration, exclude_top=EXCLUDE_TOP).per_pixel
+            )
             if k == 0:
                 frames.append(_frame_png(counts))
     write_png(out / "color_frames.png", np.hstack([cv2.resize(f, (320, 240)) for f in frames]))
@@ -227,10 +240,12 @@ def run_color(out: Path, seed: int, trials: int, duration: float = 10.0) -> Expe
     return ExperimentResult("color", table, files, checks)
 
 
-def run_reflectance(out: Path, seed: int, trials: int, duration: float = 10.0) -> ExperimentResult:
+def run_reflectance(
+    out: Path, seed: int, trials: int, duration: float = 10.0, preset="evk1-vga"
+) -> ExperimentResult:
     model = xs.reflectance_scene()
     data, radiance = _render(model)
-    em = EventEmulator(seed=seed)
+    em = EventEmulator(preset, seed=seed)
     c = model.body("overhead_mount").pos
     regions = {
         "plate": (c[0] - 0.19, c[1] - 0.1, c[0] - 0.09, c[1] + 0.1),
@@ -240,9 +255,11 @@ def run_reflectance(out: Path, seed: int, trials: int, duration: float = 10.0) -
     masks = {n: _project_rect(em, model, data, r, shrink=0.3) for n, r in regions.items()}
     values = {n: [] for n in regions}
     for k in range(trials):
-        counts = _counts(radiance, duration, seed + k)
+        counts = _counts(radiance, duration, seed + k, preset)
         for n, m in masks.items():
-            values[n].append(static_sensitivity(counts, m, duration).per_pixel)
+            values[n].append(
+                static_sensitivity(counts, m, duration, exclude_top=EXCLUDE_TOP).per_pixel
+            )
         if k == 0:
             write_png(out / "reflectance_frame.png", _frame_png(counts))
     ci = {n: _ci95(v) for n, v in values.items()}
@@ -257,17 +274,17 @@ def run_reflectance(out: Path, seed: int, trials: int, duration: float = 10.0) -
     return ExperimentResult("reflectance", table, files, checks)
 
 
-def run_accumulation(out: Path, seed: int, trials: int,
-                     windows: tuple[float, ...] = WINDOWS_S) -> ExperimentResult:  # fmt: skip
+def run_accumulation(out: Path, seed: int, trials: int, windows: tuple[float, ...] = WINDOWS_S,
+                     preset="evk1-vga") -> ExperimentResult:  # fmt: skip
     model = xs.cube_scene()
     data, radiance = _render(model, park=True)
-    em0 = EventEmulator(seed=seed)
+    em0 = EventEmulator(preset, seed=seed)
     cube = em0.distort(xs.geom_mask(model, data, "cube", erode=4))
     sponge = em0.distort(xs.geom_mask(model, data, "sponge", erode=6))
     contrast = np.zeros((trials, len(windows)))
     frames = []
     for k in range(trials):
-        em = EventEmulator(seed=seed + k)
+        em = EventEmulator(preset, seed=seed + k)
         em.reset(radiance)
         counts = np.zeros((2, *em.shape), np.int64)
         t = 0.0
@@ -307,7 +324,7 @@ THESIS_CLAIMS = {
 }
 
 
-def run(names: list[str], out: Path, seed: int = 0, trials: int = 4) -> dict:
+def run(names: list[str], out: Path, seed: int = 0, trials: int = 4, preset="evk1-vga") -> dict:
     """Run experiments, write figures, ``results.json``/``results.csv`` and (for several) a
     Markdown report. Returns the JSON table."""
     from evgrasp.core.progress import Progress
@@ -319,7 +336,7 @@ def run(names: list[str], out: Path, seed: int = 0, trials: int = 4) -> dict:
     with Progress(len(names), "experiment") as bar:
         for name in names:
             log(f"experiment: {name}")
-            results.append(RUNNERS[name](out, seed, trials))
+            results.append(RUNNERS[name](out, seed, trials, preset=preset))
             bar.update(1)
     table = {r.name: r.table for r in results}
     table["checks"] = {r.name: r.checks for r in results}
@@ -452,7 +469,10 @@ def _plot_accumulation(out: Path, t: dict) -> str:
 def cmd_experiment(args) -> dict:
     """``evgrasp experiment``: one experiment's table at the top level, or all nested."""
     names = list(RUNNERS) if args.which == "all" else [args.which]
-    table = run(names, Path(args.out), seed=args.seed, trials=args.trials)
+    from evgrasp.perception.events import get_preset
+
+    preset = get_preset(getattr(args, "preset", "evk1-vga"))
+    table = run(names, Path(args.out), seed=args.seed, trials=args.trials, preset=preset)
     if not args.json:
         for name, checks in table["checks"].items():
             status = ", ".join(f"{k}: {'ok' if v else 'FAILED'}" for k, v in checks.items())

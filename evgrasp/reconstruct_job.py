@@ -2,11 +2,12 @@
 
 A recording: ``evgrasp reconstruct REC --out IMAGE.png [--preset P] [--lux L] [--window
 T0:T1] [--flat-dark F --flat-bright F]`` writes a 16-bit PNG encoded as ``evgrasp emulate``
-reads pictures (linear: gray value / 65535 = reflectance; ``--encoding srgb`` for viewing), and
+reads pictures (sRGB print values through :mod:`evgrasp.core.surface`, ``--linear`` for
+linear reflectance), so that emulate -> reconstruct gives back the picture, and
 ``IMAGE.npz`` beside it (``reflectance``, ``sigma``, ``scale_px``, ``motion``). ``--window``
 is in seconds after the first event.
 
-``--sim``: each PNG of ``--images`` (gray = reflectance, resized to the sensor) is emulated
+``--sim``: each PNG of ``--images`` (a print, read as ``emulate`` reads it) is emulated
 (without lens distortion, so that truth and sensor share pixels) at every ``--lux`` and
 ``--durations`` with one sensor instance, reconstructed by evgrasp's estimator (without and
 with a flat field of two 20 s uniform recordings of the same sensor) and by the two baselines
@@ -41,11 +42,12 @@ def _floats(text: str, name: str) -> list[float]:
     return values
 
 
-def encode_png(path: Path, rho: np.ndarray, encoding: str) -> None:
-    """16-bit gray PNG of reflectance (clipped to [0, 1]), linear or sRGB-encoded."""
-    v = np.clip(rho, 0.0, 1.0).astype(np.float64)
-    if encoding == "srgb":
-        v = np.where(v <= 0.0031308, 12.92 * v, 1.055 * v ** (1 / 2.4) - 0.055)
+def encode_png(path: Path, rho: np.ndarray, linear: bool) -> None:
+    """16-bit gray PNG of reflectance, encoded as the print values that `evgrasp emulate`
+    reads back as ``rho`` (:func:`evgrasp.core.surface.print_values`; linear if asked)."""
+    from evgrasp.core.surface import print_values
+
+    v = print_values(rho, linear=linear)
     img = np.round(v * 65535).astype(np.uint16)
     with atomic_path(path, ".png") as tmp:
         if not cv2.imwrite(str(tmp), img):
@@ -105,7 +107,7 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
         flats = [_counts_of(f, preset) for f in (args.flat_dark, args.flat_bright) if f]
         gain = flat_field_gain(flats)
     rec = reconstruct(events, preset, lux=lux, window=window, gain=gain)
-    encode_png(out, rec.reflectance, args.encoding)
+    encode_png(out, rec.reflectance, args.linear)
     npz = out.with_suffix(".npz")
     with atomic_path(npz, ".npz") as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
@@ -121,7 +123,7 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
         "recording": str(args.recording),
         "out": str(out),
         "npz": str(npz),
-        "encoding": args.encoding,
+        "encoding": "linear" if args.linear else "srgb",
         "preset": preset.name,
         "lux": rec.lux,
         "lux_estimated": rec.lux_estimated,
@@ -160,7 +162,7 @@ def run_sim(args: argparse.Namespace, preset) -> dict:
     rows = []
     with Progress(len(images) * len(luxes), "reconstruct", enabled=not args.quiet) as bar:
         for k, path in enumerate(images):
-            truth = load_surface_png(str(path), preset.width, preset.height)
+            truth = load_surface_png(str(path), preset.width, preset.height, args.linear)
             if truth.ndim == 3:
                 truth = truth.mean(axis=2)
             for lux in luxes:

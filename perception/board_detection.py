@@ -12,9 +12,12 @@ Modes (thesis chapter 4):
   truth): the board's apparent square size is estimated from the frame's autocorrelation, and
   the closing kernel is a quarter of a square (odd, 3..21 px), the blur a third of that.
   Several scales around that estimate are tried, smallest first.
-* ``extra`` - adaptive plus extra operations: an opening (erosion then dilation) that removes
-  isolated noise events before the closing, contrast equalisation, and, if the quad-based
-  detector still fails, OpenCV's sector-based ``findChessboardCornersSB`` on the same frame.
+* ``extra`` - adaptive plus extra operations: contrast equalisation, then, if that fails, the
+  adaptive frame itself, and, if the quad-based detector still fails, OpenCV's sector-based
+  ``findChessboardCornersSB`` on the same frames.
+
+Every mode first removes isolated outliers (a 3 x 3 median: hot pixels and the few pixels with
+a large dark leak fire tens of times more than their neighbours, on white squares too).
 
 Sub-pixel refinement runs ``cv2.cornerSubPix`` on ``log(1 + counts)``, lightly smoothed (sigma =
 square / 12), not on the binarised mask: the log turns the sensor's multiplicative pixel-to-
@@ -72,12 +75,21 @@ class Board:
         return np.hstack([grid * self.square_size, np.zeros((len(grid), 1))])
 
 
-def _normalise(counts: np.ndarray) -> np.ndarray:
-    c = np.asarray(counts, dtype=np.float64)
+def despeckle(counts: np.ndarray) -> np.ndarray:
+    """Total counts with isolated outliers removed (3 x 3 median). Shape (H, W), float32.
+
+    Hot pixels and the few pixels with a large dark leak fire tens of times more than their
+    neighbours, in white squares as in black ones; they carry no edge information."""
+    c = np.asarray(counts, dtype=np.float32)
     if c.ndim == 3:
         c = c.sum(axis=0)
     if c.ndim != 2:
         raise PerceptionError(f"event frame must be (H, W) or (2, H, W), got shape {c.shape}")
+    return cv2.medianBlur(np.ascontiguousarray(c), 3)
+
+
+def _normalise(counts: np.ndarray) -> np.ndarray:
+    c = despeckle(counts).astype(np.float64)
     hi = np.percentile(c, 99.5)
     if not np.isfinite(hi) or hi <= 0:
         return np.zeros(c.shape, np.uint8)
@@ -112,9 +124,6 @@ def enhance(counts: np.ndarray, mode: str = "extra", scale: float | None = None)
         square = scale if scale is not None else estimate_square_px(img)
         close = _odd(square / 4, 3, 21)
         blur = _odd(close / 1.5, 3, 15)
-    if mode == "extra":
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-        img = cv2.morphologyEx(img, cv2.MORPH_OPEN, k)
     img = cv2.GaussianBlur(img, (blur, blur), 0)
     # The thesis's square kernel for "fixed"; a disc otherwise, so that rotated boards are
     # treated alike (a square kernel bridges diagonal neighbours of rotated squares).
@@ -148,12 +157,14 @@ def detect_board(counts: np.ndarray, board: Board, mode: str = "extra") -> Board
     else:
         base = estimate_square_px(norm)
         scales = [base * f for f in (1.0, 0.7, 1.4, 0.5, 2.0)]
-    for scale in scales:
-        enhanced = enhance(counts, mode, scale)
-        ok, corners = cv2.findChessboardCorners(enhanced, board.pattern, flags=flags)
-        if ok:
-            refined = refine_corners(counts, corners.reshape(-1, 2))
-            return BoardDetection(refined, mode, scale)
+    tries = [mode, "adaptive"] if mode == "extra" else [mode]
+    for m in tries:
+        for scale in scales:
+            enhanced = enhance(counts, m, scale)
+            ok, corners = cv2.findChessboardCorners(enhanced, board.pattern, flags=flags)
+            if ok:
+                refined = refine_corners(counts, corners.reshape(-1, 2))
+                return BoardDetection(refined, mode, scale)
     if mode == "extra":
         # Extra step: OpenCV's sector-based detector on the enhanced frame, which tolerates
         # strong rotation and perspective better than the quad-based one.
@@ -169,9 +180,7 @@ def detect_board(counts: np.ndarray, board: Board, mode: str = "extra") -> Board
 
 def refine_corners(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Sub-pixel corners on the smoothed count image. (N, 2) [px]."""
-    c = np.asarray(counts, dtype=np.float32)
-    if c.ndim == 3:
-        c = c.sum(axis=0)
+    c = despeckle(counts)
     pts = corners.reshape(-1, 2)
     d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     spacing = float(np.median(d)) if d.size else 20.0

@@ -92,8 +92,8 @@ class FlatField:
 
 def detect_views(frames: list[np.ndarray], board: Board, mode: str = "extra",
                  flat: FlatField | None = None, durations: list[float] | None = None,
-                 fit: bool = True,
-                 on_view: Callable[[], None] | None = None) -> list[BoardDetection]:  # fmt: skip
+                 fit: bool = True, on_view: Callable[[], None] | None = None,
+                 beta: float = 1.0) -> list[BoardDetection]:  # fmt: skip
     """Detect the board in every frame; with ``fit`` refine the corners by the model fit.
 
     Args:
@@ -103,6 +103,7 @@ def detect_views(frames: list[np.ndarray], board: Board, mode: str = "extra",
         fit: Refine by :func:`~evgrasp.perception.corner_model.fit_corners` (else the
             detector's ``cornerSubPix`` corners are kept).
         on_view: Called after each view (progress reporting).
+        beta: The sensor's noise exponent (``PixelParams.noise_exponent``) for the corner model.
     """
     if flat is not None and (durations is None or len(durations) != len(frames)):
         raise PerceptionError("a flat field needs the accumulation time of every view")
@@ -116,7 +117,7 @@ def detect_views(frames: list[np.ndarray], board: Board, mode: str = "extra",
         det = detect_board(c, board, mode)
         if det.found and fit:
             low, high = flat.levels(durations[i]) if flat is not None else (None, None)
-            corners = fit_corners(c, det.corners, board.pattern, low, high)
+            corners = fit_corners(c, det.corners, board.pattern, low, high, beta)
             det = BoardDetection(corners, det.mode, det.scale_px)
         out.append(det)
         if on_view is not None:

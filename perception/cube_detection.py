@@ -4,8 +4,14 @@ On the black sponge the transparent cube returns more photons (its specular, par
 faces), so in a static accumulation it is an event-poor hole in a dense event field
 (thesis chapter 5). Detection on an accumulated count frame:
 
-1. Rate image = counts / window; Algorithm 1's chapter-5 variant: Gaussian blur 15x15, closing
-   15x15, erosion 5x5.
+1. Rate image = counts / window after a 3 x 3 median when the frame is dense (90th percentile
+   >= DENSE_COUNTS): the few pixels with a large dark leak and the hot pixels fire tens of
+   times more than their neighbours (on the table as on the sponge) and would otherwise
+   dominate the blurred rate. A sparse frame (short window) is used as the binary frame the
+   thesis printed (a median would erase its events); binary frames of long windows saturate
+   on the sponge and lose the cube's edge where it overhangs the sponge (measured: 3.3 mm
+   median error at 20 s, against 1.0 mm with the median). Algorithm 1's chapter-5 variant:
+   Gaussian blur 15x15, closing 15x15, erosion 5x5.
 2. Otsu threshold splits dense (sponge) from sparse; the sponge is the largest dense region, and
    candidate cubes are sparse regions fully enclosed by it (holes), so the table or the image
    border never count.
@@ -58,6 +64,10 @@ class CubePose:
     iou: float
 
 
+DENSE_COUNTS = 3
+"""A frame whose 90th-percentile pixel has at least this many events is dense."""
+
+
 def _enhance(rate: np.ndarray) -> np.ndarray:
     img = cv2.GaussianBlur(rate.astype(np.float32), (15, 15), 0)
     img = cv2.morphologyEx(img, cv2.MORPH_CLOSE, np.ones((15, 15), np.uint8))
@@ -83,6 +93,10 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
         return CubeDetection(False, "frame has NaN/inf values or the window is not positive")
     if c.max() <= 0:
         return CubeDetection(False, "empty frame (no events)")
+    if np.percentile(c, 90) >= DENSE_COUNTS:
+        c = cv2.medianBlur(c.astype(np.float32), 3).astype(np.float64)
+    else:  # a few events per pixel: the binary frame (a median would erase them)
+        c = np.minimum(c, 1.0)
     rate = _enhance(c / window_s)
     lo, hi = np.percentile(rate, [2, 98])
     if hi - lo < 1e-6 or ((c > 0).mean() > 0.999 and np.ptp(rate) < 1e-3 * max(hi, 1e-9)):

@@ -44,6 +44,7 @@ def main() -> None:
     renderer = SceneRenderer(model)
     rng = np.random.default_rng(args.seed)
     em = EventEmulator(seed=args.seed)
+    beta = em.preset.pixel.noise_exponent
     p = em.preset
     obj = spec.object_points() + board.inner_corner_origin()
     views, levels = [], []
@@ -68,8 +69,10 @@ def main() -> None:
         order = np.linalg.norm(det.corners[:, None] - truth[None], axis=2).argmin(axis=1)
         t = truth[order]
         errors["cornerSubPix"].append(det.corners - t)
-        errors["model"].append(fit_corners(counts, det.corners, spec.pattern) - t)
-        errors["model+flat"].append(fit_corners(counts, det.corners, spec.pattern, low, high) - t)
+        errors["model"].append(fit_corners(counts, det.corners, spec.pattern, beta=beta) - t)
+        errors["model+flat"].append(
+            fit_corners(counts, det.corners, spec.pattern, low, high, beta) - t
+        )
     out = {"views": args.views, "detected": len(errors["model"])}
     for name, errs in errors.items():
         e = np.linalg.norm(np.concatenate(errs), axis=1)

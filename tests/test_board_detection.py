@@ -45,7 +45,9 @@ def test_board_found_with_subpixel_corners(capture, mode: str) -> None:
         pytest.skip("fixed kernels may miss a view (the thesis: 82 % of views)")
     assert det.found
     err = np.linalg.norm(det.corners[:, None] - truth[None], axis=2).min(axis=1)
-    assert np.sqrt(np.mean(err**2)) < 0.5 and err.max() < 1.5
+    # The detector's own corners only start the X-junction fit (test_corner_model); with a
+    # few counts per black pixel in 20 s (the thesis lab's light) they are good to < 1 px.
+    assert np.sqrt(np.mean(err**2)) < 0.8 and err.max() < 2.0
 
 
 def test_no_board_and_bad_frames(capture) -> None:

@@ -18,6 +18,7 @@ from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import FlatField, detect_views
 from evgrasp.perception.calibration_io import read_opencv_yaml
 from evgrasp.perception.errors import PerceptionError
+from evgrasp.perception.events import get_preset
 from evgrasp.perception.events.io import write_events
 from evgrasp.perception.events.types import make_events
 
@@ -67,18 +68,20 @@ def test_hand_eye_small_adds_camera_to_flange_to_the_calibration_file(tmp_path) 
 def test_round_trip_through_raw_files_gives_the_same_result(tmp_path) -> None:
     board = Board()
     spec = Board()
-    paths, flat, truth = simulate_intrinsic_captures(5, 7, 6.0, board, raw_dir=tmp_path,
+    # The thesis's 20 s views: in the thesis lab's light a black square fires a few times.
+    paths, flat, truth = simulate_intrinsic_captures(5, 7, 20.0, board, raw_dir=tmp_path,
                                                      quiet=True, flat_seconds=30.0)  # fmt: skip
     from_files, size, durations = frames_from_recordings(paths)
-    mem, _, _ = simulate_intrinsic_captures(5, 7, 6.0, board, quiet=True, events=True,
+    mem, _, _ = simulate_intrinsic_captures(5, 7, 20.0, board, quiet=True, events=True,
                                             flat_seconds=30.0)  # fmt: skip
     assert size == (640, 480)
-    # A recording's duration is its first-to-last event span: just under the 6 s accumulated.
-    assert all(5.9 < d <= 6.0 for d in durations)
+    # A recording's duration is its first-to-last event span: just under the 20 s accumulated.
+    assert all(19.9 < d <= 20.0 for d in durations)
     for a, b in zip(from_files, mem, strict=True):
         assert np.array_equal(a, b)
-    ra = calibrate_frames(from_files, flat, spec, size, truth, durations)
-    rb = calibrate_frames(mem, flat, spec, size, truth, durations)
+    beta = get_preset("evk1-vga").pixel.noise_exponent
+    ra = calibrate_frames(from_files, flat, spec, size, truth, durations, beta=beta)
+    rb = calibrate_frames(mem, flat, spec, size, truth, durations, beta=beta)
     assert ra["intrinsics"] == rb["intrinsics"] and ra["rms_px"] == rb["rms_px"]
     assert ra["flat_field"] and ra["rms_px"] < 0.2
 
@@ -89,7 +92,7 @@ def test_recordings_with_flat_field_files(tmp_path) -> None:
 
     views = tmp_path / "views"
     views.mkdir()
-    simulate_intrinsic_captures(5, 8, 6.0, Board(), raw_dir=views, quiet=True, flat_seconds=1.0)
+    simulate_intrinsic_captures(5, 8, 20.0, Board(), raw_dir=views, quiet=True, flat_seconds=1.0)
     # The same sensor (same seed) recording a black and a white sheet in the scene's light
     # (ambient 0.15 + diffuse 0.7 of the calibration scene's key light).
     em = EventEmulator(seed=8)
@@ -98,7 +101,7 @@ def test_recordings_with_flat_field_files(tmp_path) -> None:
         img = np.full(em.shape, 0.85 * reflectance, np.float32)
         em.reset(img)
         flats[name] = tmp_path / f"{name}.raw"
-        write_events(flats[name], em.static(img, 8.0), 640, 480)
+        write_events(flats[name], em.static(img, 30.0), 640, 480)
     out = tmp_path / "calib.yaml"
     proc = run_cli("calibrate", "--recordings", str(views), "--flat-dark", str(flats["black"]),
                    "--flat-bright", str(flats["white"]), "--out", str(out), "--json")  # fmt: skip

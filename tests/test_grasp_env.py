@@ -111,9 +111,10 @@ def test_still_arm_accumulates_static_events_over_the_window():
 
 
 def test_binned_still_path_keeps_the_emulators_statistics():
-    """At 160x120 a still step draws each bin's counts as Poisson at the sum of its pixels'
-    mean rates; the pixel-by-pixel static path on the same sensor must agree in mean, bin by
-    bin, and in spread."""
+    """At 160x120 a still step draws each bin's noise counts as Poisson and its pixels' leak
+    events as periodic; the pixel-by-pixel static path on the same sensor must agree in mean,
+    bin by bin, and in spread (leak-dominated pixels fire like clockwork: Poisson leak
+    would double the spread)."""
     from evgrasp.perception.events import EventEmulator
 
     em = EventEmulator(seed=3)
@@ -123,7 +124,8 @@ def test_binned_still_path_keeps_the_emulators_statistics():
     # 10 s: past the start-up of the exact path's leak phases (a few % low in the first 2 s).
     exact = em.accumulate_static(img, 10.0).reshape(2, 120, 4, 160, 4).sum(axis=(2, 4))
     mean = 10.0 * em.binned_static_rates(img, 4)
-    binned = np.random.default_rng(0).poisson(mean)
+    sampler = em.binned_still(img, 4)
+    binned = sum(sampler.step(sampler.t + 0.02) for _ in range(500))
     for c in (0, 1):
         assert abs(exact[c].sum() / mean[c].sum() - 1) < 0.03
         assert abs(binned[c].sum() / mean[c].sum() - 1) < 0.03
@@ -138,7 +140,8 @@ def test_binned_still_path_keeps_the_emulators_statistics():
     hold[6] = -1
     move = hold.copy()
     move[0] = 0.5
-    totals = [int(env.step(a)[0]["events"].sum()) for a in [hold] * 15 + [move] * 5 + [hold] * 15]
+    # The arm takes ~15 steps to come to rest after the last move command.
+    totals = [int(env.step(a)[0]["events"].sum()) for a in [hold] * 15 + [move] * 5 + [hold] * 30]
     env.close()
     still = totals[14]
     assert max(totals[15:20]) > 2 * still  # motion: signal events on top of the noise

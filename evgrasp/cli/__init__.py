@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "calibrate",
     "detect",
     "reconstruct",
+    "sensor",
     "run",
     "ursim",
     "dataset",

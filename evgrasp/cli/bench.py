@@ -1,4 +1,4 @@
-"""``evgrasp bench emulator|io|env|dataset|reconstruct|demo``: benchmarks, numbers as JSON."""
+"""``evgrasp bench emulator|io|env|dataset|reconstruct|demo|sensor``: benchmarks, as JSON."""
 
 from __future__ import annotations
 
@@ -7,7 +7,9 @@ import argparse
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and report its numbers")
-    p.add_argument("target", choices=["emulator", "env", "io", "dataset", "reconstruct", "demo"])
+    p.add_argument(
+        "target", choices=["emulator", "env", "io", "dataset", "reconstruct", "demo", "sensor"]
+    )
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)
     p.add_argument("--steps", type=int, default=2000, help="state-mode steps (env)")
@@ -24,6 +26,8 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, default=200,
                    help="evaluate episodes with 2 workers (dataset; 0 skips)")  # fmt: skip
     p.add_argument("--sample", default="../shared/data/evt2_sample.raw", help="EVT2 file (io)")
+    p.add_argument("--sensor-seconds", type=float, default=60.0,
+                   help="length of each white-card recording (sensor)")  # fmt: skip
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 

@@ -26,6 +26,7 @@ def register(sub) -> None:
     p.add_argument("--no-flat", action="store_true", help="--sim: calibrate without a flat field")
     p.add_argument("--poses", type=int, help="simulated poses (50 intrinsic, 12 hand-eye)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=float, default=20.0, help="seconds per view")
     p.add_argument("--via-files", help="write simulated views as RAW here, calibrate from them")
     p.add_argument("--squares-x", type=int, default=9)

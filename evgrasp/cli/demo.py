@@ -9,6 +9,7 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="the scripted grasp demo (randomized episodes in MuJoCo)")
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
     p.add_argument("--video", help="MP4: external view | event frame with the detection | depth")
     p.add_argument("--video-episodes", type=int, help="episodes in the video (default: all)")

@@ -14,7 +14,9 @@ def register(sub) -> None:
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--empty-trials", type=int, default=20, help="scenes without a cube")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--accumulate", type=float, help="window [s] (default 2 s)")
+    p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
+    p.add_argument("--accumulate", type=float,
+                   help="window [s] (default 20 s as the thesis; --recording: all)")  # fmt: skip
     p.add_argument("--calib", help="OpenCV calibration YAML (intrinsics) instead of ground truth")
     p.add_argument("--save-images", help="folder for annotated PNGs of every trial")
     p.add_argument("--out", help="annotated PNG for --recording (default detection.png)")

@@ -7,7 +7,12 @@ import argparse
 
 def register(sub) -> None:
     p = sub.add_parser("emulate", help="emulate a static printed surface (PNG) for some seconds")
-    p.add_argument("image", help="PNG; gray value = reflectance (colour PNGs per channel)")
+    p.add_argument("image", help="PNG of the print (sRGB; colour PNGs per channel)")
+    p.add_argument(
+        "--linear",
+        action="store_true",
+        help="the picture's values are linear reflectance (renders), not sRGB print values",
+    )
     p.add_argument("--duration", type=float, required=True, help="seconds")
     p.add_argument("--lux", type=float, required=True, help="illuminance on the surface [lux]")
     p.add_argument("--preset", default="evk1-vga")

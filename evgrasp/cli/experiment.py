@@ -11,6 +11,7 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="output folder for PNG, CSV, JSON, report")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 

@@ -19,13 +19,12 @@ def register(sub) -> None:
     p.add_argument("--flat-dark", help="uniform dark flat-field recording of the same camera")
     p.add_argument("--flat-bright", help="uniform bright flat-field recording")
     p.add_argument(
-        "--encoding",
-        choices=["linear", "srgb"],
-        default="linear",
-        help="PNG encoding (linear: what `evgrasp emulate` reads)",
+        "--linear",
+        action="store_true",
+        help="write (and, with --sim, read) linear reflectance PNGs instead of sRGB print values",
     )
     p.add_argument("--sim", action="store_true", help="evaluate on emulated pictures")
-    p.add_argument("--images", help="--sim: folder of PNG pictures (gray = reflectance)")
+    p.add_argument("--images", help="--sim: folder of PNG pictures (sRGB prints)")
     p.add_argument("--durations", default="0.5,2,10,40", help="--sim: windows [s]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")

@@ -18,7 +18,8 @@ if TYPE_CHECKING:
     from evgrasp.perception.events.emulator import EventEmulator
     from evgrasp.perception.events.errors import EventError
     from evgrasp.perception.events.pixel import PixelParams, SensorInstance
-    from evgrasp.perception.events.presets import PRESETS, SensorPreset, get_preset
+    from evgrasp.perception.events.preset_file import get_preset, load_preset, write_preset
+    from evgrasp.perception.events.presets import PRESETS, SensorPreset
     from evgrasp.perception.events.radiometry import Optics
     from evgrasp.perception.events.types import EVENT_DTYPE
 
@@ -32,7 +33,9 @@ _WHERE = {
     "SensorInstance": "pixel",
     "PRESETS": "presets",
     "SensorPreset": "presets",
-    "get_preset": "presets",
+    "get_preset": "preset_file",
+    "load_preset": "preset_file",
+    "write_preset": "preset_file",
     "Optics": "radiometry",
     "EVENT_DTYPE": "types",
 }
@@ -48,7 +51,9 @@ __all__ = [
     "binary_frame",
     "count_frames",
     "get_preset",
+    "load_preset",
     "static_sensitivity",
+    "write_preset",
 ]
 
 

@@ -88,7 +88,11 @@ class StaticSensitivity:
 
 
 def static_sensitivity(
-    counts: np.ndarray, mask: np.ndarray, duration_s: float, pixel_pitch_m: float = 15e-6
+    counts: np.ndarray,
+    mask: np.ndarray,
+    duration_s: float,
+    pixel_pitch_m: float = 15e-6,
+    exclude_top: float = 0.0,
 ) -> StaticSensitivity:
     """``S_s = N_e / (A t)`` over the pixels where ``mask`` is true.
 
@@ -97,6 +101,9 @@ def static_sensitivity(
         mask: Region, boolean (H, W).
         duration_s: Accumulation time in [s].
         pixel_pitch_m: Pixel pitch in [m] (15 um for Gen3 VGA).
+        exclude_top: Fraction of the region's busiest pixels left out (hot pixels and the
+            few with a large dark leak, whose rates spread over decades: 1 % of a Gen3 sensor's
+            pixels carry about half of its leak events).
     """
     c = np.asarray(counts)
     total = c.sum(axis=0) if c.ndim == 3 else c
@@ -105,10 +112,15 @@ def static_sensitivity(
         raise EventError(f"mask shape {m.shape} does not match counts {total.shape}")
     if duration_s <= 0:
         raise EventError(f"duration_s must be positive, got {duration_s}")
-    n_pix = int(m.sum())
-    if n_pix == 0:
+    if not 0 <= exclude_top < 1:
+        raise EventError(f"exclude_top must be in [0, 1), got {exclude_top}")
+    vals = total[m]
+    if vals.size == 0:
         raise EventError("mask selects no pixels")
-    n_ev = int(total[m].sum())
+    if exclude_top > 0:
+        vals = np.sort(vals)[: max(1, round(vals.size * (1 - exclude_top)))]
+    n_pix = int(vals.size)
+    n_ev = int(vals.sum())
     per_px = n_ev / (n_pix * duration_s)
     area_um2 = (pixel_pitch_m * 1e6) ** 2
     return StaticSensitivity(per_px, per_px / area_um2, n_ev, n_pix, float(duration_s))

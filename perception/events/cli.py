@@ -12,12 +12,17 @@ from evgrasp.core.files import log
 from evgrasp.perception.events.errors import EventError
 
 
-def load_surface_png(path: str, width: int, height: int) -> np.ndarray:
-    """Read a PNG as reflectance in [0, 1] (gray value = reflectance), resized to the sensor.
+def load_surface_png(path: str, width: int, height: int, linear: bool = False) -> np.ndarray:
+    """Read a picture as the reflectance of its print, resized to the sensor (area average).
 
-    Returns (H, W) for gray images and (H, W, 3) RGB for colour ones.
+    Values go through the surface model (:func:`evgrasp.core.surface.print_reflectance`):
+    sRGB-decoded, between the ink floor and paper white; ``linear`` for pictures whose values
+    are already linear reflectance. Returns (H, W) for gray images and (H, W, 3) RGB for
+    colour ones, float32.
     """
     import cv2
+
+    from evgrasp.core.surface import print_reflectance
 
     p = Path(path)
     if not p.is_file():
@@ -26,7 +31,7 @@ def load_surface_png(path: str, width: int, height: int) -> np.ndarray:
     if img is None:
         raise EventError(f"image {path!r} is not a readable image file")
     if img.dtype == np.uint16:
-        img = (img / 257.0).astype(np.float32) / 255.0
+        img = img.astype(np.float32) / 65535.0
     elif img.dtype == np.uint8:
         img = img.astype(np.float32) / 255.0
     else:
@@ -35,6 +40,7 @@ def load_surface_png(path: str, width: int, height: int) -> np.ndarray:
         img = img[..., :3][..., ::-1]  # BGR(A) -> RGB
         if np.allclose(img[..., 0], img[..., 1]) and np.allclose(img[..., 1], img[..., 2]):
             img = img[..., 0]
+    img = print_reflectance(img, linear=linear)
     if img.shape[:2] != (height, width):
         log(
             f"emulate: resizing {img.shape[1]}x{img.shape[0]} image to the sensor's "
@@ -48,7 +54,7 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
     from evgrasp.core.progress import Progress
     from evgrasp.perception.events.emulator import EventEmulator
     from evgrasp.perception.events.npz import write_npz_stream
-    from evgrasp.perception.events.presets import get_preset
+    from evgrasp.perception.events.preset_file import get_preset
 
     if not np.isfinite(args.duration) or args.duration <= 0:
         raise EventError(f"--duration must be positive, got {args.duration}")
@@ -58,7 +64,7 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
     if out.suffix.lower() != ".npz":
         raise EventError(f"--out must end in .npz, got {args.out!r}")
     preset = get_preset(args.preset)
-    surface = load_surface_png(args.image, preset.width, preset.height)
+    surface = load_surface_png(args.image, preset.width, preset.height, args.linear)
     em = EventEmulator(preset, scene_lux=args.lux, seed=args.seed)
     em.reset(surface)
     stats = {"n": 0, "on": 0}
@@ -83,6 +89,7 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
         "rate_hz_per_pixel": n / (pixels * args.duration),
         "on_fraction": stats["on"] / n if n else 0.0,
         "lux": float(args.lux),
+        "linear": bool(args.linear),
         "sensor_lux_white": preset.optics.sensor_lux(args.lux),
         "preset": preset.name,
         "seed": args.seed,

@@ -26,11 +26,13 @@ import numpy as np
 from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import (
     SensorInstance,
+    drift_suppression,
     expected_static_rates,
     log_diffusion,
     photoreceptor_bandwidth,
 )
-from evgrasp.perception.events.presets import SensorPreset, get_preset
+from evgrasp.perception.events.preset_file import get_preset
+from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.events.radiometry import check_image, photoelectron_rate
 from evgrasp.perception.events.static import sample_static
 from evgrasp.perception.events.types import EVENT_DTYPE
@@ -70,7 +72,8 @@ class EventEmulator:
     """An emulated event camera.
 
     Args:
-        preset: Preset name or :class:`SensorPreset` (default ``"evk1-vga"``).
+        preset: Preset name, preset file (``.toml``) or :class:`SensorPreset` (default
+            ``"evk1-vga"``).
         scene_lux: Illuminance on the scene in [lux] for which image value 1.0 is a white
             Lambertian surface (default: the preset's "thesis lab" value).
         seed: Seed of the sensor instance (mismatch) and of all noise draws.
@@ -92,10 +95,14 @@ class EventEmulator:
             raise EventError(f"scene_lux must be a positive number, got {lux!r}")
         self.scene_lux = float(lux)
         sensor_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
+        if self.preset.sensor_seed is not None:  # a named camera: the same sensor every run
+            sensor_seq = np.random.SeedSequence(self.preset.sensor_seed)
+        hot = self.preset.hot_pixels if self.preset.hot_pixels else None
         self.sensor = SensorInstance.sample(
             (self.preset.height, self.preset.width),
             self.preset.pixel,
             np.random.default_rng(sensor_seq),
+            hot_pixels=hot,
         )
         self.rng = np.random.default_rng(noise_seq)
         self._maps = distortion_maps(self.preset) if distortion and self._distorted() else None
@@ -111,15 +118,19 @@ class EventEmulator:
         s = self.sensor
         self._theta_on = s.theta_on.ravel().astype(f32)
         self._theta_off = s.theta_off.ravel().astype(f32)
-        self._leak = s.leak.ravel().astype(f32)
+        self._band = self._theta_on + self._theta_off
+        self._gain = s.gain.ravel().astype(f32)
+        self._leak_dark = s.leak_dark.ravel().astype(f32)
+        self._leak_photo = s.leak_photo.ravel().astype(f32)
+        self._has_photo_leak = bool(np.any(self._leak_photo))
         band = s.theta_on + s.theta_off
         # Per-pixel factors of the noise hazards (pixel.noise_rates, precomputed).
         self._c_on = (s.gain / (s.theta_on * band)).ravel().astype(f32)
         self._c_off = (s.gain / (s.theta_off * band)).ravel().astype(f32)
-        self._hot_half = (0.5 * s.hot).ravel().astype(f32)
-        self._hot_idx = np.flatnonzero(self._hot_half)
-        self._leak_slope = self._leak * self._theta_on
+        self._hot_on = s.hot.ravel().astype(f32)
+        self._hot_idx = np.flatnonzero(self._hot_on)
         self._theta_min = np.minimum(self._theta_on, self._theta_off)
+        self._leak = self._leak_dark  # leak of the present photocurrent, set by _rates
 
     def reseed(self, seed: int) -> None:
         """Restart the noise draws from ``seed``; the sensor instance (mismatch) is kept.
@@ -183,21 +194,30 @@ class EventEmulator:
         return cached
 
     def _rates(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32)."""
+        """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32), as
+        :func:`~.pixel.noise_rates`; sets ``self._leak`` to the leak at ``lam`` [Hz]."""
         p = self.preset.pixel
-        if p.bandwidth_order == 1.0:
+        f32 = np.float32
+        if p.bandwidth_order == 1.0 and p.noise_exponent == 1.0:
             # D = (2 pi f_max)^2 lam / (lam + lam_n)^2, the same as log_diffusion, fewer passes.
-            d = lam + np.float32(p.noise_corner)
+            d = lam + f32(p.noise_corner)
             d *= d
             np.divide(lam, d, out=d)
-            d *= np.float32((2 * np.pi * p.noise_bandwidth_max) ** 2)
+            d *= f32((2 * np.pi * p.noise_bandwidth_max) ** 2)
         else:
-            d = log_diffusion(lam, p)
+            d = log_diffusion(lam, p).astype(f32)
+        leak = self._leak_dark + self._leak_photo * lam if self._has_photo_leak else self._leak_dark
+        self._leak = leak
         r_on = d * self._c_on
+        # OFF exits against the leak's drift: a = 2 leak theta_on / (g D).
+        a = leak * self._theta_on
+        a *= f32(2.0)
+        with np.errstate(divide="ignore", over="ignore"):
+            a /= d * self._gain
         r_off = d * self._c_off
+        r_off *= drift_suppression(a, self._theta_on, self._theta_off).astype(f32)
         if self._hot_idx.size:
-            r_on[self._hot_idx] += self._hot_half[self._hot_idx]
-            r_off[self._hot_idx] += self._hot_half[self._hot_idx]
+            r_on[self._hot_idx] += self._hot_on[self._hot_idx]
         return r_on, r_off
 
     def reset(self, image: np.ndarray, t: float = 0.0, steady_state: bool = True) -> None:
@@ -219,7 +239,7 @@ class EventEmulator:
                     self.rng.standard_exponential(lam.size) / (r_on + r_off),
                     self.rng.random(lam.size) / self._leak,
                 )
-            self._diff = (self._leak_slope * age).astype(np.float32)
+            self._diff = (self._leak * self._theta_on * age).astype(np.float32)
         else:
             self._diff = np.zeros(lam.size, dtype=np.float32)
 
@@ -274,6 +294,15 @@ class EventEmulator:
         f = int(factor)
         rates = np.stack([on, off]).reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
         return rates
+
+    def binned_still(self, image: np.ndarray, factor: int):
+        """A :class:`~.binned.BinnedStill` sampler of a still ``image`` from the present time:
+        binned counts step by step with the emulator's statistics (Poisson noise, periodic
+        leak events), no per-pixel events."""
+        from evgrasp.perception.events.binned import BinnedStill
+
+        lam = self.photocurrent(image)
+        return BinnedStill(lam, self.sensor, self.preset.pixel, factor, self.t, self.rng)
 
     def _enter_static(self, image: np.ndarray, duration: float):
         """Switch to a static ``image``: settle the photoreceptor through the signal path if
@@ -333,10 +362,10 @@ class EventEmulator:
         dlevel -= self._level
         dlevel *= alpha
         slope = dlevel * f32(1.0 / span)
-        slope += self._leak_slope  # d(diff)/dt, constant within the frame
         # Noise: hazards of the new photocurrent, by time rescaling of unit-exponential budgets.
         # Hazards are off during the refractory period; only recently fired pixels need that.
         r_on, r_off = self._rates(lam)
+        slope += self._leak * self._theta_on  # d(diff)/dt, constant within the frame
         self._budget_on -= r_on * f32(span)
         self._budget_off -= r_off * f32(span)
         recent = np.flatnonzero(self._t_last > t_a - p.refractory)

@@ -12,8 +12,11 @@ One pixel, following the DVS / Prophesee pixel (Lichtsteiner et al. 2008; Posch 
   from pixel to pixel (mismatch, fixed per sensor instance). After any event the pixel is blind
   for the refractory period.
 * **Leak.** Junction leakage drifts ``m`` down at ``leak * theta_on`` per second, so a pixel in a
-  static scene fires ON "leak events" at about ``leak`` Hz (log-normal spread across pixels);
-  these dominate in bright light (about 0.1 Hz, ON only, on Prophesee Gen3 sensors).
+  static scene fires ON "leak events" every ``1/leak`` seconds. The leak has two parts (Nozaki &
+  Delbruck, IEEE TED 2017: dark junction leakage plus a parasitic photocurrent in the reset
+  switch): ``leak = leak_dark + leak_photo * lam``. The dark part varies a lot from pixel to
+  pixel (log-normal, large sigma: only about a third of a Gen3 sensor's pixels fire within
+  20 s in dim light), the photo part little (nearly all fire within 20 s at 3000 lux).
 * **Shot noise (photon discreteness).** Within one noise time constant ``tau = 1/(2 pi f_n)``
   the pixel collects ``N = lam * tau`` electrons, Poisson distributed, so its log level jitters
   by about ``1/sqrt(N)`` per ``tau``: a random walk in the log domain with variance rate
@@ -31,7 +34,19 @@ One pixel, following the DVS / Prophesee pixel (Lichtsteiner et al. 2008; Posch 
   photocurrent and saturates (``f_n = f_n_max * lam / (lam^k + lam_n^k)^(1/k)``), which gives a
   noise peak near ``lam_n`` (set by the dark current and the front-end bias) and a monotone
   fall above it. A noise event resets the memorised level to the present level (``m = L``).
-* **Hot pixels**: a small fraction with a large extra hazard, both polarities.
+  In bright light the fall is steeper than ``1/lam`` on Gen3 sensors (OFF noise ~0.0004 Hz at
+  161 lux, a third of the pixels silent for 20 s): ``D`` carries an extra factor
+  ``(lam_n / lam)^(beta - 1)`` (``beta = noise_exponent``, 1 for pure shot noise).
+* **Drift against OFF.** The leak pushes the walk toward the ON threshold at ``mu = leak *
+  theta_on`` [1/s]. An OFF exit must climb against it: the gambler's-ruin probability of a
+  drifted walk (scale function ``exp(-2 mu x / D)``) divides the driftless one by
+  ``S = expm1(a theta_on) / expm1(a (theta_on + theta_off)) * (theta_on + theta_off) /
+  theta_on`` with ``a = 2 mu / (g D)``; ``r_off`` is multiplied by ``S``. In dim light ``S ~ 1``;
+  in bright light ``D`` is small and OFF events all but vanish (as measured on Gen3 sensors:
+  ~0.0004 Hz at 161 lux). The ON side keeps the driftless hazard (the leak events take the
+  rest).
+* **Hot pixels**: a small fraction with a large extra ON hazard (ON only, as measured), the
+  same pixels at every illuminance (fixed per sensor instance, or listed in the preset).
 
 :func:`simulate_reference` steps this model in small time steps and defines its meaning; the
 fast paths (:mod:`evgrasp.perception.events.static` and the signal path of the emulator) sample
@@ -62,14 +77,22 @@ class PixelParams:
         noise_bandwidth_max: Saturated noise bandwidth ``f_n_max`` in [Hz].
         noise_corner: Photocurrent ``lam_n`` at which ``f_n`` saturates, in [e-/s].
         bandwidth_order: Sharpness ``k`` of the saturation (1 = first order).
+        noise_exponent: ``beta``: ``D`` falls as ``lam^-beta`` in bright light (1 = shot noise).
         noise_gain_sigma: Log-normal sigma of the per-pixel noise gain ``g``.
         photoreceptor_bandwidth_max: ``f_pr_max`` in [Hz] (signal path).
         photoreceptor_corner: ``lam_pr`` in [e-/s].
         refractory: Refractory period in [s].
-        leak_rate: Median leak-event rate in [Hz].
-        leak_sigma: Log-normal sigma of the leak rate across pixels.
+        leak_rate: Mean over pixels of the dark leak-event rate ``leak_dark`` in [Hz] (the
+            measured quantity, events per pixel per second; the median is
+            ``leak_rate * exp(-leak_sigma^2 / 2)``).
+        leak_sigma: Log-normal sigma of the dark leak across pixels.
+        leak_max: Dark leak rates are drawn below this [Hz] (truncated log-normal): a fitted
+            camera lists its pixels above it as hot pixels instead (``inf``: no limit).
+        leak_photo: Mean photo-induced leak in [Hz per e-/s] (``leak_photo * lam`` Hz).
+        leak_photo_sigma: Log-normal sigma of the photo-induced leak across pixels.
         hot_fraction: Fraction of hot pixels.
-        hot_rate: Median extra event rate of a hot pixel in [Hz] (both polarities).
+        hot_rate: Median extra ON event rate of a hot pixel in [Hz].
+        hot_sigma: Log-normal sigma of the hot-pixel rates.
     """
 
     theta_on: float = 0.20
@@ -79,14 +102,19 @@ class PixelParams:
     noise_bandwidth_max: float = 17.0
     noise_corner: float = 2000.0
     bandwidth_order: float = 1.0
+    noise_exponent: float = 1.0
     noise_gain_sigma: float = 0.5
     photoreceptor_bandwidth_max: float = 3000.0
     photoreceptor_corner: float = 2.0e6
     refractory: float = 1.0e-3
     leak_rate: float = 0.1
     leak_sigma: float = 0.5
+    leak_max: float = math.inf
+    leak_photo: float = 0.0
+    leak_photo_sigma: float = 0.3
     hot_fraction: float = 1.0e-4
     hot_rate: float = 50.0
+    hot_sigma: float = 0.5
 
     def validate(self) -> None:
         """Raise :class:`EventError` naming the first invalid parameter."""
@@ -96,6 +124,7 @@ class PixelParams:
             "noise_bandwidth_max",
             "noise_corner",
             "bandwidth_order",
+            "noise_exponent",
             "photoreceptor_bandwidth_max",
             "photoreceptor_corner",
         ]
@@ -110,9 +139,14 @@ class PixelParams:
             "refractory",
             "leak_rate",
             "leak_sigma",
+            "leak_photo",
+            "leak_photo_sigma",
             "hot_fraction",
             "hot_rate",
+            "hot_sigma",
         ]
+        if not self.leak_max > 0:
+            raise EventError(f"pixel parameter leak_max={self.leak_max} must be positive")
         for name in non_negative:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
@@ -131,9 +165,13 @@ def noise_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
 
 
 def log_diffusion(lam: np.ndarray, p: PixelParams) -> np.ndarray:
-    """Variance rate ``D = (2 pi f_n)^2 / lam`` of the log level, in [1/s]."""
+    """Variance rate ``D = (2 pi f_n)^2 / lam * (lam_n / lam)^(beta - 1)`` of the log level,
+    in [1/s]."""
     lam = np.maximum(_as_float(lam), 1e-9)
-    return (2.0 * np.pi * noise_bandwidth(lam, p)) ** 2 / lam
+    d = (2.0 * np.pi * noise_bandwidth(lam, p)) ** 2 / lam
+    if p.noise_exponent != 1.0:
+        d = d * (lam.dtype.type(p.noise_corner) / lam) ** lam.dtype.type(p.noise_exponent - 1.0)
+    return d
 
 
 def photoreceptor_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
@@ -156,35 +194,95 @@ class SensorInstance:
         theta_on: ON thresholds (log units).
         theta_off: OFF thresholds (log units).
         gain: Shot-noise gain ``g`` (unitless).
-        leak: Leak-event rate in [Hz].
-        hot: Extra hazard of hot pixels in [Hz] (0 elsewhere), split evenly between polarities.
+        leak_dark: Dark leak-event rate in [Hz].
+        leak_photo: Photo-induced leak in [Hz per e-/s].
+        hot: Extra ON hazard of hot pixels in [Hz] (0 elsewhere).
     """
 
     theta_on: np.ndarray
     theta_off: np.ndarray
     gain: np.ndarray
-    leak: np.ndarray
+    leak_dark: np.ndarray
+    leak_photo: np.ndarray
     hot: np.ndarray
 
     @classmethod
     def sample(
-        cls, shape: tuple[int, int], p: PixelParams, rng: np.random.Generator
+        cls,
+        shape: tuple[int, int],
+        p: PixelParams,
+        rng: np.random.Generator,
+        hot_pixels: tuple[tuple[int, int, float], ...] | None = None,
     ) -> SensorInstance:
-        """Draw a sensor's mismatch from ``rng`` (same seed, same sensor)."""
+        """Draw a sensor's mismatch from ``rng`` (same seed, same sensor).
+
+        ``hot_pixels``: an explicit hot-pixel list ``(x, y, rate [Hz])`` (a fitted camera's)
+        replaces the random draw.
+        """
         p.validate()
         floor = 0.25  # thresholds never fall below a quarter of nominal
         th_on = p.theta_on * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
         th_off = p.theta_off * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
         gain = np.exp(p.noise_gain_sigma * rng.standard_normal(shape))
-        leak = p.leak_rate * np.exp(p.leak_sigma * rng.standard_normal(shape))
+        z = rng.standard_normal(shape)
+        leak = lognormal_mean(p.leak_rate, p.leak_sigma, z)
         hot = np.zeros(shape)
         is_hot = rng.random(shape) < p.hot_fraction
-        hot[is_hot] = p.hot_rate * np.exp(0.5 * rng.standard_normal(int(is_hot.sum())))
-        return cls(th_on, th_off, gain, leak, hot)
+        hot[is_hot] = p.hot_rate * np.exp(p.hot_sigma * rng.standard_normal(int(is_hot.sum())))
+        # Drawn last, so that a preset without photo leak keeps the sensors it always had.
+        photo = lognormal_mean(p.leak_photo, p.leak_photo_sigma, rng.standard_normal(shape))
+        if math.isfinite(p.leak_max):
+            # Truncated log-normal: redraw the few leaks above the limit (same rng: same sensor).
+            for _ in range(64):
+                above = leak > p.leak_max
+                if not above.any():
+                    break
+                leak[above] = lognormal_mean(p.leak_rate, p.leak_sigma,
+                                             rng.standard_normal(int(above.sum())))  # fmt: skip
+            np.minimum(leak, p.leak_max, out=leak)
+        if hot_pixels is not None:
+            hot = np.zeros(shape)
+            for x, y, rate in hot_pixels:
+                if not (0 <= int(y) < shape[0] and 0 <= int(x) < shape[1]):
+                    raise EventError(
+                        f"hot pixel ({x}, {y}) is outside the {shape[1]}x{shape[0]} sensor"
+                    )
+                hot[int(y), int(x)] = float(rate)
+        return cls(th_on, th_off, gain, leak, photo, hot)
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.theta_on.shape
+
+    def leak_at(self, lam: np.ndarray) -> np.ndarray:
+        """Leak-event rate in [Hz] at photocurrent ``lam`` [e-/s]. Shape as ``lam``."""
+        return self.leak_dark + self.leak_photo * lam
+
+
+def lognormal_mean(mean: float, sigma: float, z: np.ndarray) -> np.ndarray:
+    """Log-normal values of the given ``mean`` and log-sigma from standard normals ``z``."""
+    return mean * np.exp(sigma * z - 0.5 * sigma * sigma)
+
+
+def drift_suppression(a: np.ndarray, theta_on: np.ndarray, theta_off: np.ndarray) -> np.ndarray:
+    """Factor ``S`` in (0, 1] on the OFF hazard of a walk drifting toward ON (see the module).
+
+    Args:
+        a: ``2 mu / (g D)`` in [1/log unit]: drift over variance rate, >= 0.
+        theta_on: ON thresholds (log units).
+        theta_off: OFF thresholds (log units).
+    """
+    a = np.maximum(np.asarray(a, dtype=np.float64), 1e-12)
+    band = theta_on + theta_off
+    x_on, x_band = a * theta_on, a * band
+    big = x_band > 30.0  # expm1 ratio -> exp(x_on - x_band)
+    with np.errstate(over="ignore"):
+        ratio = np.where(
+            big,
+            np.exp(np.minimum(x_on - x_band, 0.0)),
+            np.expm1(x_on) / np.expm1(np.minimum(x_band, 30.0)),
+        )
+    return np.minimum(ratio * band / theta_on, 1.0)
 
 
 def noise_rates(
@@ -193,8 +291,10 @@ def noise_rates(
     """Shot-noise (plus hot-pixel) hazards ``(r_on, r_off)`` in [Hz]. Shapes as ``lam``."""
     d = sensor.gain * log_diffusion(lam, p)
     band = sensor.theta_on + sensor.theta_off
-    r_on = d / (sensor.theta_on * band) + 0.5 * sensor.hot
-    r_off = d / (sensor.theta_off * band) + 0.5 * sensor.hot
+    r_on = d / (sensor.theta_on * band) + sensor.hot
+    with np.errstate(divide="ignore"):
+        a = 2.0 * sensor.leak_at(lam) * sensor.theta_on / d
+    r_off = d / (sensor.theta_off * band) * drift_suppression(a, sensor.theta_on, sensor.theta_off)
     return r_on, r_off
 
 
@@ -209,8 +309,9 @@ def expected_static_rates(
     """
     r_on, r_off = noise_rates(lam, sensor, p)
     r = r_on + r_off
+    leak = sensor.leak_at(lam)
     with np.errstate(divide="ignore", invalid="ignore"):
-        cap = np.where(sensor.leak > 0, np.maximum(1.0 / sensor.leak - p.refractory, 0.0), np.inf)
+        cap = np.where(leak > 0, np.maximum(1.0 / leak - p.refractory, 0.0), np.inf)
         p_leak = np.exp(-r * cap)
         mean_wait = np.where(r > 0, (1 - p_leak) / r, cap)
     mean_interval = p.refractory + mean_wait
@@ -259,7 +360,7 @@ def simulate_reference(
         # Photoreceptor low-pass toward log(lam), exact for a constant input over the step.
         alpha = 1.0 - np.exp(-2.0 * np.pi * photoreceptor_bandwidth(lam, p) * step)
         L += alpha * (np.log(lam) - L)
-        mem -= sensor.leak * sensor.theta_on * step
+        mem -= sensor.leak_at(lam) * sensor.theta_on * step
         ready = (t - t_last) >= p.refractory
         diff = L - mem
         on_sig = ready & (diff >= sensor.theta_on)

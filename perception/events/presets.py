@@ -30,7 +30,7 @@ from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import PixelParams
 from evgrasp.perception.events.radiometry import Optics
 
-THESIS_LAB_LUX = 150.0
+THESIS_LAB_LUX = 800.0
 """Scene illuminance of the "thesis lab" preset, in [lux] (a dim indoor lab)."""
 
 
@@ -45,6 +45,10 @@ class SensorPreset:
         optics: Lens and pixel radiometry.
         pixel: Pixel model parameters.
         scene_lux: Default scene illuminance in [lux].
+        sensor_seed: Seed of this camera's sensor instance (mismatch, hot pixels): the same
+            physical sensor in every run. ``None``: drawn from each emulator's seed.
+        hot_pixels: Explicit hot pixels ``(x, y, rate [Hz])`` (a fitted camera's); replaces
+            the random draw when non-empty.
     """
 
     name: str
@@ -52,6 +56,8 @@ class SensorPreset:
     optics: Optics = field(default_factory=Optics)
     pixel: PixelParams = field(default_factory=PixelParams)
     scene_lux: float = THESIS_LAB_LUX
+    sensor_seed: int | None = None
+    hot_pixels: tuple[tuple[int, int, float], ...] = ()
 
     @property
     def width(self) -> int:
@@ -77,7 +83,20 @@ EVK1_VGA = SensorPreset(
     name="evk1-vga",
     camera=CameraModel(640, 480, fx=552.0, fy=568.0, cx=311.0, cy=251.0, k1=0.022, k2=-0.24),
     optics=Optics(pixel_pitch=15e-6, fill_factor=0.25, quantum_efficiency=0.3),
-    pixel=PixelParams(),
+    pixel=PixelParams(
+        theta_on=0.20,
+        theta_off=0.2667,
+        noise_bandwidth_max=25.3,
+        noise_exponent=1.25,
+        noise_gain_sigma=0.63,
+        leak_rate=0.071,
+        leak_sigma=2.4,
+        leak_photo=1.67e-10,
+        leak_photo_sigma=0.3,
+        hot_fraction=8e-4,
+        hot_rate=28.0,
+        hot_sigma=0.22,
+    ),
 )
 
 PROPHESEE_HD = SensorPreset(
@@ -100,11 +119,14 @@ PROPHESEE_HD = SensorPreset(
 PRESETS: dict[str, SensorPreset] = {p.name: p for p in (EVK1_VGA, PROPHESEE_HD)}
 
 
-def get_preset(name: str | SensorPreset) -> SensorPreset:
-    """Look up a preset by name (or pass one through). Raises :class:`EventError` if unknown."""
+def builtin_preset(name: str | SensorPreset) -> SensorPreset:
+    """Look up a built-in preset by name (or pass one through). Raises :class:`EventError` if
+    unknown. ``get_preset`` (:mod:`.preset_file`) also reads preset files."""
     if isinstance(name, SensorPreset):
         return name
     try:
         return PRESETS[name]
     except KeyError:
-        raise EventError(f"unknown preset {name!r}; known: {', '.join(sorted(PRESETS))}") from None
+        raise EventError(
+            f"unknown preset {name!r}; known: {', '.join(sorted(PRESETS))} (or a .toml file)"
+        ) from None

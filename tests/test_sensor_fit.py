@@ -1,0 +1,271 @@
+"""The sensor model against measurements: surface model, preset files, recording statistics,
+``sensor fit`` parameter recovery and ``sensor check`` prediction (small versions of the
+acceptance checks; ``scripts/sensor_fit_recovery.py`` runs the full one)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from test_cli import run_cli
+
+from evgrasp.core.surface import INK_FLOOR, PAPER_WHITE, print_reflectance, print_values
+from evgrasp.perception.events import (
+    EventEmulator,
+    EventError,
+    get_preset,
+    load_preset,
+    write_preset,
+)
+from evgrasp.perception.events.io import write_events
+from evgrasp.perception.events.recording_stats import gather, grouped_median, static_check
+from evgrasp.perception.events.types import make_events
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import sensor_fit_recovery as recovery
+
+
+def small_base(w: int = 160, h: int = 120):
+    vga = get_preset("evk1-vga")
+    s = w / vga.width
+    return vga.with_(name="small", width=w, height=h, fx=vga.camera.fx * s, fy=vga.camera.fy * s,
+                     cx=(w - 1) / 2, cy=(h - 1) / 2, k1=0.0, k2=0.0)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------- surface model
+def test_print_values_are_srgb_between_ink_and_paper() -> None:
+    v = np.linspace(0, 1, 256)
+    rho = print_reflectance(v)
+    assert rho[0] == pytest.approx(INK_FLOOR) and rho[-1] == pytest.approx(PAPER_WHITE)
+    assert np.all(np.diff(rho) > 0)
+    # A print of value 25 reflects about the ink's floor plus 1 % (sRGB), not 10 %.
+    assert print_reflectance(np.array(25 / 255)) == pytest.approx(0.048, abs=0.002)
+    # Mid gray (sRGB 128) is ~22 % linear, far below the 50 % a linear reading gives.
+    assert 0.2 < print_reflectance(np.array(0.5)) < 0.25
+    assert np.allclose(print_values(rho), v, atol=1e-5)
+    lin = np.array([-0.1, 0.3, 1.2])
+    assert np.allclose(print_reflectance(lin, linear=True), [0.0, 0.3, 1.0])
+
+
+def test_emulate_srgb_ramp_at_300_lux(tmp_path) -> None:
+    """Acceptance: a 25..235 sRGB gray ramp at 300 lux, Spearman <= -0.9, dark/bright >= 5x."""
+    from evgrasp.experiments import spearman
+
+    levels = np.linspace(25, 235, 12).round().astype(np.uint8)
+    img = np.repeat(np.repeat(levels[None, :], 480, 0), 640 // 12 + 1, 1)[:, :640]
+    png = tmp_path / "ramp.png"
+    cv2.imwrite(str(png), img)
+    out = tmp_path / "ramp.npz"
+    proc = run_cli("emulate", str(png), "--duration", "10", "--lux", "300", "--out", str(out),
+                   "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    d = np.load(out)
+    counts = np.zeros((480, 640))
+    np.add.at(counts, (d["y"], d["x"]), 1)
+    band = 640 // 12 + 1
+    rates = [counts[:, k * band + 5 : (k + 1) * band - 5].mean() for k in range(12)]
+    assert spearman(levels, rates) <= -0.9
+    assert rates[0] / rates[-1] >= 5.0
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["linear"] is False
+
+
+# ----------------------------------------------------------------------------- preset files
+def test_preset_file_round_trip_and_every_command_reads_it(tmp_path) -> None:
+    p = dataclasses.replace(get_preset("evk1-vga"), name="mine", sensor_seed=4,
+                            hot_pixels=((3, 4, 25.0), (600, 470, 31.5)))  # fmt: skip
+    path = tmp_path / "mine.toml"
+    write_preset(path, p, "evk1-vga", {"note": "test"})
+    q = load_preset(path)
+    assert q == p
+    assert get_preset(str(path)) == p
+    em = EventEmulator(str(path), seed=0)
+    assert em.sensor.hot[4, 3] == 25.0 and em.sensor.hot[470, 600] == 31.5
+    assert np.count_nonzero(em.sensor.hot) == 2
+    # The same sensor every run (the camera's seed), whatever the noise seed.
+    assert np.array_equal(EventEmulator(q, seed=1).sensor.gain, em.sensor.gain)
+    img = tmp_path / "gray.png"
+    cv2.imwrite(str(img), np.full((48, 64), 90, np.uint8))
+    proc = run_cli("emulate", str(img), "--duration", "0.2", "--lux", "100", "--preset",
+                   str(path), "--out", str(tmp_path / "e.npz"), "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["preset"] == "mine"
+    import gymnasium as gym
+
+    import evgrasp  # noqa: F401  (registers the env)
+
+    env = gym.make("evgrasp/TransparentCubeGrasp-v0", obs_mode="events", preset=str(path))
+    try:
+        assert env.unwrapped.emulator.preset.name == "mine"
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[preset]\nbase = 'nope'\n", "nope"),
+        ("[preset]\n[pixel]\ntheta_onn = 0.2\n", "pixel.theta_onn"),
+        ("[preset]\n[pixel]\ntheta_on = 'x'\n", "pixel.theta_on"),
+        ("[preset]\n[pixel]\ntheta_on = -1.0\n", "theta_on"),
+        ("[preset]\n[hot_pixels]\nx = [700]\ny = [1]\nrate_hz = [20.0]\n", "outside"),
+        ("[preset]\n[camera]\nwidth = 0\n", "camera.width"),
+        ("[preset\n", "not valid TOML"),
+        ("[pixel]\ntheta_on = 0.2\n", "[preset]"),
+    ],
+)
+def test_bad_preset_files_name_what_is_wrong(tmp_path, text, needle) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(EventError) as exc:
+        load_preset(path)
+    assert needle in str(exc.value) and str(path) in str(exc.value)
+
+
+# ------------------------------------------------------------------------ recording stats
+def test_gather_counts_intervals_and_refractory(tmp_path) -> None:
+    em = EventEmulator(small_base(), scene_lux=2.0 / small_base().optics.sensor_fraction, seed=2,
+                       distortion=False)  # fmt: skip
+    white = np.ones(em.shape, np.float32)
+    em.reset(white)
+    ev = np.concatenate(list(em.static(white, 3.0)))
+    stats = gather(np.array_split(ev, 7), em.shape)  # chunk borders must not matter
+    counts = np.zeros((2, *em.shape), np.int64)
+    np.add.at(counts, (1 - ev["p"].astype(int), ev["y"], ev["x"]), 1)
+    assert np.array_equal(stats.counts, counts)
+    idx = ev["y"].astype(np.int64) * em.shape[1] + ev["x"]
+    order = np.lexsort((ev["t"], idx))
+    same = idx[order][1:] == idx[order][:-1]
+    assert stats.intervals.sum() == int((np.diff(ev["t"][order])[same] > 0).sum())
+    # No same-pixel interval below the 1 ms refractory period.
+    assert stats.short[:999].sum() == 0 and stats.short[1000:1100].sum() > 0
+    assert static_check(stats).static
+
+
+def test_grouped_median_is_smooth_in_the_rate() -> None:
+    rng = np.random.default_rng(0)
+    meds = [grouped_median(rng.poisson(mu, 200_000)) for mu in (0.3, 0.6, 1.2, 2.4, 4.8)]
+    assert all(a < b for a, b in itertools.pairwise(meds))
+    assert abs(grouped_median(rng.poisson(4.8, 200_000)) - 4.8) < 0.3  # a median, near the mean
+
+
+def _synthetic(rate_of_t, seconds: float, rng: np.random.Generator, w=160, h=120) -> np.ndarray:
+    """Events of independent pixels whose total rate follows ``rate_of_t`` [Hz], 1 ms bins."""
+    t_bins = np.arange(0, seconds, 1e-3)
+    n = rng.poisson(rate_of_t(t_bins) * 1e-3)
+    t = np.repeat(t_bins, n) + rng.random(n.sum()) * 1e-3
+    t.sort()
+    return make_events((t * 1e6).astype(np.int64), rng.integers(0, w, t.size),
+                       rng.integers(0, h, t.size), rng.random(t.size) < 0.6)  # fmt: skip
+
+
+def test_static_check_finds_flicker_and_motion() -> None:
+    rng = np.random.default_rng(1)
+    steady = _synthetic(lambda t: np.full_like(t, 20_000.0), 6.0, rng)
+    assert static_check(gather([steady], (120, 160))).static
+    flicker = _synthetic(lambda t: 20_000.0 * (1 + 0.3 * np.sin(2 * np.pi * 100 * t)), 6.0, rng)
+    chk = static_check(gather([flicker], (120, 160)))
+    assert not chk.static and chk.flicker_hz == pytest.approx(100.0, abs=1.0)
+    starts = np.sort(rng.uniform(0, 6.0, 5))  # something moving now and then
+
+    def moving(t):
+        return 20_000.0 + 4e5 * np.any(np.abs(t[:, None] - starts[None]) < 0.03, axis=1)
+
+    bursts = _synthetic(moving, 6.0, rng)
+    chk = static_check(gather([bursts], (120, 160)))
+    assert not chk.static and "motion" in chk.reason
+
+
+# ---------------------------------------------------------------------- fit and prediction
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    """One random camera at 160 x 120: two lit levels and a dark recording, fitted by the
+    command-line tool, and a third level for the prediction."""
+    d = tmp_path_factory.mktemp("fit")
+    base = small_base()
+    write_preset(d / "base.toml", base, "evk1-vga")
+    cam = recovery.random_camera(base, np.random.default_rng([5, 0]), 77)
+    recs = []
+    for k, lux in enumerate(recovery.LEVELS):
+        path = d / f"{lux:g}.raw"
+        em = recovery.record(cam, lux, 30.0, path, seed=k)
+        recs.append(f"{path}:{lux}")
+    recovery.record(cam, 0.0, 1.0, d / "dark.raw", seed=8)
+    recovery.record(cam, recovery.THIRD, 30.0, d / "third.raw", seed=9)
+    out = d / "cam.toml"
+    proc = run_cli("sensor", "fit", *recs, "--dark", str(d / "dark.raw"), "--sensor-lux",
+                   "--base-preset", str(d / "base.toml"), "--out", str(out), "--json",
+                   "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return d, cam, em, json.loads(proc.stdout.strip().splitlines()[-1]), out
+
+
+def test_fit_recovers_the_camera(fitted) -> None:
+    _, cam, em, fit, out = fitted
+    truth = recovery.truth_values(cam.pixel)
+    assert not fit["held"], fit["held"]
+    for k in ("noise_bandwidth_max", "noise_exponent", "theta_ratio", "leak_rate", "leak_photo"):
+        assert fit["fitted"][k] == pytest.approx(truth[k], rel=0.10), k
+    for k in ("noise_gain_sigma", "leak_sigma", "leak_photo_sigma"):
+        assert fit["fitted"][k] == pytest.approx(truth[k], rel=0.20), k
+    assert fit["fitted"]["refractory"] == pytest.approx(1e-3, abs=5e-6)
+    true_hot = {(int(x), int(y)) for y, x in zip(*np.nonzero(em.sensor.hot), strict=True)}
+    found = {(x, y) for x, y, _ in load_preset(out).hot_pixels}
+    assert true_hot and len(true_hot & found) >= 0.95 * len(true_hot)
+    assert Path(fit["report"]).is_file() and cv2.imread(fit["report"]) is not None
+
+
+def test_check_predicts_a_level_the_fit_did_not_see(fitted) -> None:
+    d, _, _, _, out = fitted
+    proc = run_cli("sensor", "check", "--preset", str(out), f"{d / 'third.raw'}:{recovery.THIRD}",
+                   "--sensor-lux", "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(r["predicted"]) == set(r["measured"])
+    keys = {"median_on_hz", "median_off_hz", "on_fraction", "rate_percentiles_hz",
+            "active_fraction"}  # fmt: skip
+    assert keys <= set(r["measured"])
+    assert r["predicted"]["median_on_hz"] == pytest.approx(r["measured"]["median_on_hz"], rel=0.1)
+    assert r["predicted"]["median_off_hz"] == pytest.approx(r["measured"]["median_off_hz"], rel=0.1)
+    assert abs(r["predicted"]["on_fraction"] - r["measured"]["on_fraction"]) <= 0.03
+
+
+def test_fit_refuses_bad_input(fitted, tmp_path) -> None:
+    d, cam, *_ = fitted
+    base = str(d / "base.toml")
+    lit = f"{d / '3.raw'}:3"
+
+    def fit(*args: str):
+        return run_cli("sensor", "fit", *args, "--sensor-lux", "--base-preset", base,
+                       "--out", str(tmp_path / "x.toml"), "--quiet")  # fmt: skip
+
+    cases = {
+        "two or more": fit(lit),
+        "REC:LUX": fit(str(d / "3.raw"), f"{d / '1000.raw'}:1000"),
+        "not a number": fit(f"{d / '3.raw'}:bright", f"{d / '1000.raw'}:1000"),
+        "same illuminance": fit(lit, f"{d / '1000.raw'}:3"),
+        "does not exist": fit(lit, f"{d / 'none.raw'}:5"),
+    }
+    short = tmp_path / "short.raw"
+    recovery.record(cam, 3.0, 2.0, short, seed=3)
+    cases["needs >= 5"] = fit(f"{short}:30", f"{d / '1000.raw'}:1000")
+    moving = tmp_path / "moving.raw"
+    rng = np.random.default_rng(2)
+    starts = np.sort(rng.uniform(0, 8.0, 6))
+    burst = lambda t: 3e3 + 3e5 * np.any(np.abs(t[:, None] - starts[None]) < 0.03, axis=1)  # noqa: E731
+    write_events(moving, [_synthetic(burst, 8.0, rng)], 160, 120)
+    cases["not a static"] = fit(f"{moving}:30", f"{d / '1000.raw'}:1000")
+    vga = tmp_path / "vga.raw"
+    write_events(vga, [make_events(np.arange(10) * 10**6, np.arange(10), np.arange(10),
+                                   np.ones(10, bool))], 640, 480)  # fmt: skip
+    cases["geometry"] = fit(f"{vga}:30", f"{d / '1000.raw'}:1000")
+    for needle, proc in cases.items():
+        assert proc.returncode == 2, (needle, proc.stderr)
+        assert needle in proc.stderr and "Traceback" not in proc.stderr, (needle, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) <= 2, proc.stderr
+    assert not (tmp_path / "x.toml").exists()
