@@ -144,7 +144,9 @@ class EpisodeVideo:
         counts = self._policy.last_counts
         # A smoothed count image (a panel is smaller than the sensor): the transparent cube's
         # event hole stays visible where a binary frame would alias away.
-        total = cv2.GaussianBlur(counts.sum(axis=0).astype(np.float32), (0, 0), 2.5)
+        # (A 3 x 3 median first: hot pixels would otherwise be the brightest blobs.)
+        total = cv2.medianBlur(counts.sum(axis=0).astype(np.float32), 3)
+        total = cv2.GaussianBlur(total, (0, 0), 2.5)
         top = float(np.percentile(total, 99.5)) or 1.0
         gray = (255 * np.clip(total / top, 0, 1)).astype(np.uint8)
         img = annotate(counts, det)

@@ -306,6 +306,11 @@ def run_accumulation(out: Path, seed: int, trials: int, windows: tuple[float, ..
         "peak_intermediate": 0 < peak < len(windows) - 1,
         "last_below_peak": mean[-1] < mean[peak],
     }
+    if 20.0 in windows and 40.0 in windows:  # the thesis's time scales (Fig. 16)
+        c20, c40 = mean[windows.index(20.0)], mean[windows.index(40.0)]
+        checks["best_at_10_to_20s"] = windows[peak] in (10.0, 20.0)
+        checks["20s>=0.8x_best"] = bool(c20 >= 0.8 * mean[peak])
+        checks["40s_below_20s"] = bool(c40 < c20)
     files = [str(out / "accumulation_frames.png"), _plot_accumulation(out, table)]
     return ExperimentResult("accumulation", table, files, checks)
 

@@ -108,8 +108,12 @@ def _sources(cfg: RunConfig, robot, twin, in_twin: bool):
     return events, depth
 
 
-def run_configured(cfg: RunConfig, execute: bool) -> dict:
-    """Run the scripted grasp on the configured backends. Returns the outcome."""
+def run_configured(cfg: RunConfig, execute: bool, video: str | None = None) -> dict:
+    """Run the scripted grasp on the configured backends. Returns the outcome.
+
+    ``video``: an MP4 of the run (external view of the scene twin | event frame with the
+    detection | depth, captioned), on every backend.
+    """
     from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
     from evgrasp.controllers.ik_controller import IKController
     from evgrasp.envs.observation import observation_poses
@@ -131,22 +135,40 @@ def run_configured(cfg: RunConfig, execute: bool) -> dict:
     closers = [twin.close]
     out: dict = {"backend": cfg.backend, "executed": bool(execute), "config": cfg.path}
     t0 = time.perf_counter()
+    film = None
+    if video:
+        from evgrasp.envs.video import EpisodeVideo
+
+        film = EpisodeVideo(video, twin.model)
+        closers.append(film.close)
     try:
-        if cfg.backend == "sim" and execute:
+        in_twin = cfg.backend == "sim" and execute
+        if in_twin:
             from evgrasp.envs.sim_robot import MujocoRobot
 
-            robot = MujocoRobot(twin.model, twin.data)
+            robot = MujocoRobot(twin.model, twin.data, on_step=film.on_step if film else None)
         elif cfg.backend == "sim":
             robot = DryRunRobot(HOME_Q, cfg.robot)
         else:
             robot = _ur_robot(cfg, execute, closers)
-        in_twin = cfg.backend == "sim" and execute
+        inner = robot
+        if film is not None and not in_twin:
+            from evgrasp.envs.video_robot import VideoRobot
+
+            robot = VideoRobot(robot, twin, film)
         events, depth = _sources(cfg, robot, twin, in_twin)
         policy = GraspPolicy(robot, events, depth, perception, ik, observe, HOME_Q, policy_cfg)
+        if film is not None:
+            what = f"{cfg.backend}{'' if execute else ' (dry run)'}"
+            film.start_episode(f"evgrasp run: {what}   seed {cfg.seed}", policy, twin.data,
+                               perception.event, twin.options.cube_size)  # fmt: skip
         result = policy.run()
+        if film is not None:
+            film.end_episode(bool(result.success), result.reason)
     finally:
         for close in reversed(closers):
             close()
+    robot = inner
     if isinstance(robot, DryRunRobot):
         robot.close()
         out["motions"] = robot.motions
@@ -193,12 +215,17 @@ def _ur_robot(cfg: RunConfig, execute: bool, closers: list):
 
 def cmd_run(args: argparse.Namespace) -> dict:
     cfg = load_config(args.config)
+    video = getattr(args, "video", None)
+    if video and not str(video).lower().endswith(".mp4"):
+        raise ConfigError(f"--video must be an .mp4 file, got {video!r}")
     execute = bool(args.execute)
     if execute:
         _confirm(cfg, args.yes)
     else:
         log("evgrasp run: dry run (add --execute to move the arm); nothing that moves is sent")
-    out = run_configured(cfg, execute)
+    out = run_configured(cfg, execute, video)
+    if video:
+        out["video"] = str(video)
     if not args.json:
         for m in out.get("motions", []):
             print(" ".join(f"{k}={v}" for k, v in m.items()))

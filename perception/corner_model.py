@@ -26,9 +26,10 @@ flat field, on the levels, blur and contrast: windows of a few counts per pixel 
 into degenerate fits (both lines folded onto one, or inverted levels).
 
 Measured against the simulation's true corners (``python scripts/corner_accuracy.py --views 16
---seed 0``: EVK1-VGA, 20 s views, 2x supersampled renders, 120 s flats): RMS corner error
-0.046 px with the two-point flat field, 0.087 px without it, and 0.267 px for the detector's
-``cornerSubPix`` on log counts.
+--seed 0``: EVK1-VGA in the thesis lab's light, 20 s views, 2x supersampled renders, 120 s
+flats): RMS corner error 0.105 px with the two-point flat field, 0.31 px without it, and
+0.62 px for the detector's ``cornerSubPix`` on log counts. (A black square fires only a few
+times in 20 s in that light; the earlier, noisier sensor model gave 0.046 px.)
 """
 
 from __future__ import annotations

@@ -56,6 +56,9 @@ def test_accumulation_contrast_rises_peaks_and_falls(all_results) -> None:
     c = np.array(a["contrast"])
     peak = int(np.argmax(c))
     assert c[peak] > c[0] and 0 < peak < len(c) - 1 and c[-1] < c[peak]
+    # The thesis's time scales: best at 10-20 s, still >= 0.8 of it at 20 s, weaker at 40 s.
+    assert a["best_window_s"] in (10.0, 20.0)
+    assert c[4] >= 0.8 * c[peak] and c[5] < c[4]
 
 
 def test_outputs_for_people(all_results) -> None:

@@ -269,3 +269,39 @@ def test_fit_refuses_bad_input(fitted, tmp_path) -> None:
         assert needle in proc.stderr and "Traceback" not in proc.stderr, (needle, proc.stderr)
         assert len(proc.stderr.strip().splitlines()) <= 2, proc.stderr
     assert not (tmp_path / "x.toml").exists()
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("detect", "--sim", "--trials", "1", "--empty-trials", "0", "--quiet"),
+        ("demo", "--episodes", "1", "--quiet"),
+    ],
+)
+def test_commands_take_a_preset_file(tmp_path, command) -> None:
+    path = tmp_path / "cam.toml"
+    write_preset(path, dataclasses.replace(get_preset("evk1-vga"), name="cam"), "evk1-vga")
+    proc = run_cli(*command, "--preset", str(path), "--json")
+    assert proc.returncode == 0, proc.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[preset]\n[pixel]\nleak_rate = -1.0\n")
+    proc = run_cli(*command, "--preset", str(bad), "--json")
+    assert proc.returncode == 2 and "leak_rate" in proc.stderr and "Traceback" not in proc.stderr
+
+
+SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "evt2_sample.raw"
+
+
+@pytest.mark.skipif(not SAMPLE.is_file(), reason="../shared/data/evt2_sample.raw not present")
+def test_real_moving_recording_is_not_fitted(tmp_path) -> None:
+    """The real Gen3 sample is 50 ms of a moving scene: the fit refuses it, the check warns."""
+    proc = run_cli("sensor", "fit", f"{SAMPLE}:10", f"{SAMPLE}:100", "--out",
+                   str(tmp_path / "x.toml"), "--quiet")  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "0.05 s" in proc.stderr and not (tmp_path / "x.toml").exists()
+    proc = run_cli("sensor", "check", "--preset", "evk1-vga", f"{SAMPLE}:100", "--json",
+                   "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert r["warnings"] and "motion" in r["warnings"][0]
+    assert r["measured"]["active_fraction"] > 0

@@ -70,3 +70,36 @@ def test_three_episode_demo_video(tmp_path) -> None:
     result, frames, _ = _demo_video(tmp_path, 3)
     assert result["successes"] == 3
     _check(frames, result)
+
+
+def test_run_video_against_the_ur_rtde_emulator(tmp_path) -> None:
+    """``evgrasp run --video`` on the ur_rtde backend (our loopback controller): the same
+    composite, the event panel with the detection, the caption and the outcome card."""
+    from test_ur_rtde import Emulator, _config, _run
+
+    em = Emulator()
+    try:
+        path = tmp_path / "run.mp4"
+        rc, res, err = _run(_config(tmp_path, em.host), "--execute", "--yes", "--video", str(path))
+    finally:
+        em.stop()
+    assert rc == 0 and res["success"] and res["video"] == str(path), err
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f[..., ::-1])
+    h, w = PANEL
+    assert len(frames) > 5 * FPS and frames[0].shape == (h + CAPTION_H, 3 * w, 3)
+    drawn = [
+        int((np.abs(f[:h, w : 2 * w, 0].astype(int) - f[:h, w : 2 * w, 1]) > 60).sum())
+        for f in frames
+    ]
+    assert drawn[0] == 0 and max(drawn) > 500
+    end = frames[-1][h:]
+    assert ((end[..., 1] > 180) & (end[..., 0] < 150)).sum() > 200  # SUCCESS in green
+    # A bad --video is a one-line error before anything runs.
+    rc, _, err = _run(_config(tmp_path, "127.0.0.9"), "--video", str(tmp_path / "v.avi"))
+    assert rc == 2 and ".mp4" in err and "Traceback" not in err

@@ -13,6 +13,7 @@ def register(sub) -> None:
     p.add_argument("--config", required=True, help="TOML configuration (see evgrasp.config)")
     p.add_argument("--execute", action="store_true", help="actually move the arm")
     p.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    p.add_argument("--video", help="MP4: external view | event frame with the detection | depth")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 

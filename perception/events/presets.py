@@ -2,23 +2,44 @@
 
 ``evk1-vga`` is a Prophesee EVK1-VGA (Gen3, 640 x 480, 15 um pixels) as the thesis measured it:
 intrinsics fx 552, fy 568, cx 311, cy 251 and distortion k1 0.022, k2 -0.24 (thesis table 2).
-Its noise is set to match measurements of a Gen3-class sensor under a uniform field at the
-sensor: median about 5.0 Hz ON and 3.7 Hz OFF per pixel at 0.1 lux (inter-quartile 3.3-7.2 Hz
-ON), and about 0.1 Hz, ON only (leak), at 161 and 3000 lux. The ON/OFF ratio 5.0/3.7 fixes
-theta_off / theta_on = 1.35 (see :mod:`.pixel`); the saturated noise bandwidth f_n_max = 17 Hz
-then gives the 0.1-lux rates; the spread fixes the gain sigma (0.5 plus threshold mismatch).
+Its pixel model is set to published measurements of a Gen3-class sensor under a uniform field
+at the sensor (numbers in NOTICE):
+
+* 0.1 lux: median 6.0 ON / 4.5 OFF Hz per pixel (the per-pixel interval histograms read at bin
+  centres; reading each bin at its lower edge gives the older 5.0 / 3.7). The ratio fixes
+  ``theta_off / theta_on = 4/3``; ``noise_bandwidth_max`` then gives the level. About 0.4 % of
+  the pixels fire above 5x the median: gain sigma 0.63.
+* 161 and 3000 lux: ON-only noise of 0.08-0.13 and 0.15-0.21 Hz per pixel; about a third of
+  the pixels fire within 20 s at 161 lux, nearly all at 3000 lux; OFF ~0.0004 Hz. A dark leak
+  with a wide spread (mean 0.071 Hz, log sigma 2.4: most pixels leak slowly, a few fast) plus a
+  photo-induced leak of 1.67e-10 Hz per e-/s (0.09 Hz at 3000 lux, sigma 0.3) gives 0.10 /
+  0.19 Hz and 36 % / 100 % of the pixels within 20 s. The noise falling faster than
+  1/photocurrent in bright light (``noise_exponent`` 1.25) and the leak's drift against OFF
+  exits keep OFF below 1e-4 Hz there.
+* Hot pixels: 0.08 % of the pixels, ON only, 18-43 Hz (median 28 Hz, sigma 0.22), the same
+  pixels at every illuminance (fixed per sensor instance).
+
 Fill factor 0.25 and QE 0.3 are typical front-illuminated DVS values (Posch et al. 2011 report
 a 30 % fill factor for ATIS; Gen3 documentation quotes > 25 %). Dark current 2000 e-/s (0.3 fA)
 is an assumption of the same order as published DVS dark currents.
 
 ``prophesee-hd`` is an IMX636-class HD sensor (1280 x 720, 4.86 um, back-illuminated). Its
-parameters reproduce the shape measured for such a sensor viewing a display: static noise rising
-from about 0.2 ev/px/s near 0.08 lux to a peak of about 1.3 near 1.5-2 lux and falling to about
-0.15 at 18 lux, with strongly over-dispersed per-pixel counts (gain sigma 0.95: variance about
-3x the mean over 1 s at mid gray).
+parameters reproduce the mean static noise of the Noise2Image EVK4 model (Cao et al., Optica
+2025), read correctly: its ``r_pos`` / ``r_neg`` are negative-binomial dispersion parameters
+(variance ``mu + mu^2 / r``), not rates. The mean rate rises from about 0.17 Hz at 0.08 lux at
+the sensor to a peak of about 1.35 Hz near 1.5 lux and falls to 0.2 Hz at 18 lux; per-pixel
+counts over 1 s at the peak have variance 3.1x their mean (gain sigma 0.95; ``r`` ~ 0.6).
 
 ``thesis_lab`` is the one lighting preset used by the experiments, calibration and detection:
-the illuminance for which a white surface renders as 1.0.
+the illuminance for which a white surface renders as 1.0. The thesis's time scales fix it:
+its cube outline is distinct at 20 s (the sponge's event field dense, the cube's hole still
+mostly empty) and filling in by 40 s. With the measured Gen3 noise above, the black sponge
+fills in 10-20 s only at ~1 lux at the sensor on the sponge, which its 3 % reflectance gets at
+~800 lux on the scene; at 150 lux (the earlier value) it filled in 1 s and the hole was gone by
+10 s. The lab was brighter (800 lux: a lab under strong lamps) AND the sensor quieter than the
+earlier model (a third of the pixels silent for 20 s in bright light, where the earlier leak
+fired every pixel at 0.1 Hz). At 800 lux the calibration board's black squares still fire a
+few times in 20 s (calibration RMS 0.10 px); brighter would starve them.
 """
 
 from __future__ import annotations
@@ -31,7 +52,7 @@ from evgrasp.perception.events.pixel import PixelParams
 from evgrasp.perception.events.radiometry import Optics
 
 THESIS_LAB_LUX = 800.0
-"""Scene illuminance of the "thesis lab" preset, in [lux] (a dim indoor lab)."""
+"""Scene illuminance of the "thesis lab" preset, in [lux] (a brightly lit lab; see above)."""
 
 
 @dataclass(frozen=True)

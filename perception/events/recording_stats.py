@@ -145,10 +145,11 @@ def static_check(stats: RecordingStats) -> StaticCheck:
     from scipy.stats import poisson
 
     r = stats.rate_bins.astype(np.float64)
-    m = r.size // 10
+    group = 10 if r.size >= 200 else 1  # 10 ms bins; 1 ms in recordings under 0.2 s
+    m = r.size // group
     if m < 20:
-        return StaticCheck(True, 1.0, None, 0.0, 0.0, "too short to judge (< 0.2 s)")
-    c10 = r[: m * 10].reshape(m, 10).sum(axis=1)
+        return StaticCheck(True, 1.0, None, 0.0, 0.0, "too short to judge (< 20 ms)")
+    c10 = r[: m * group].reshape(m, group).sum(axis=1)
     mean = float(c10.mean())
     disp = float(c10.var() / mean) if mean > 0 else 1.0
     tail = poisson.isf(1e-6, max(mean, 1e-9))
@@ -171,8 +172,8 @@ def static_check(stats: RecordingStats) -> StaticCheck:
     moving = disp > 3.0 and burst > 0.02
     found = []
     if moving:
-        found.append(f"motion: event bursts ({burst:.0%} of events in 10 ms bursts; variance "
-                     f"{disp:.1f}x the mean per 10 ms)")  # fmt: skip
+        found.append(f"motion: event bursts ({burst:.0%} of events in {group} ms bursts; "
+                     f"variance {disp:.1f}x the mean per {group} ms)")  # fmt: skip
     if flicker_hz is not None:
         found.append(f"the light flickers at {flicker_hz:.1f} Hz (spectral line {strength:.0f}x)")
     reason = "; ".join(found)
