@@ -4,7 +4,8 @@ Gymnasium's ``AsyncVectorEnv`` runs one environment per process and pays two pip
 environment and step; for a state-mode step of about 0.5 ms that overhead is as large as the
 step itself (measured: async slower than sync on 2 cores). Here each worker holds
 ``num_envs / workers`` environments and steps them all on one message, so the overhead is paid
-once per worker and step.
+once per worker and step; and the calling process is itself one of the workers (it steps its
+share while the others step theirs), so 2 workers are one extra process.
 
 ``gym.make_vec("evgrasp/TransparentCubeGrasp-v0", num_envs=8,
 vectorization_mode="vector_entry_point", workers=2, obs_mode="state")`` makes one; the
@@ -28,43 +29,60 @@ from evgrasp.envs.errors import EnvError
 from evgrasp.envs.registration import ENV_ID
 
 
-def _worker(conn, count: int, kwargs: dict) -> None:
-    """A worker: ``count`` environments, stepped together on each request."""
-    import evgrasp  # noqa: F401  (registration, GL backend)
+class _EnvGroup:
+    """``count`` environments stepped together (next-step autoreset): one worker's share."""
 
-    envs = [gym.make(ENV_ID, **kwargs) for _ in range(count)]
-    done = [False] * count
+    def __init__(self, count: int, kwargs: dict) -> None:
+        import evgrasp  # noqa: F401  (registration, GL backend)
+
+        self.envs = [gym.make(ENV_ID, **kwargs) for _ in range(count)]
+        self.done = [False] * count
+
+    def spaces(self):
+        e = self.envs[0]
+        return e.observation_space, e.action_space, e.metadata
+
+    def reset(self, seeds, options):
+        out = [env.reset(seed=s, options=options) for env, s in zip(self.envs, seeds, strict=True)]
+        self.done = [False] * len(self.envs)
+        return _stack([o for o, _ in out]), _batch_infos([i for _, i in out])
+
+    def step(self, actions):
+        out = []
+        for k, (env, a) in enumerate(zip(self.envs, actions, strict=True)):
+            if self.done[k]:  # next-step autoreset, as Gymnasium's vector envs do
+                obs, info = env.reset()
+                out.append((obs, 0.0, False, False, info))
+                self.done[k] = False
+            else:
+                obs, r, term, trunc, info = env.step(a)
+                self.done[k] = bool(term or trunc)
+                out.append((obs, r, term, trunc, info))
+        # Stacked here, in parallel with the other workers: one array per key.
+        flags = np.array([o[1:4] for o in out], dtype=np.float64)
+        return _stack([o[0] for o in out]), flags, _batch_infos([o[4] for o in out])
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _worker(conn, count: int, kwargs: dict) -> None:
+    """A worker process: one :class:`_EnvGroup`, stepped on each request."""
+    group = _EnvGroup(count, kwargs)
     try:
         while True:
             cmd, payload = conn.recv()
             if cmd == "spaces":
-                conn.send((envs[0].observation_space, envs[0].action_space, envs[0].metadata))
+                conn.send(group.spaces())
             elif cmd == "reset":
-                seeds, options = payload
-                out = [
-                    env.reset(seed=s, options=options) for env, s in zip(envs, seeds, strict=True)
-                ]
-                done = [False] * count
-                conn.send((_stack([o for o, _ in out]), _batch_infos([i for _, i in out])))
+                conn.send(group.reset(*payload))
             elif cmd == "step":
-                out = []
-                for k, (env, a) in enumerate(zip(envs, payload, strict=True)):
-                    if done[k]:  # next-step autoreset, as Gymnasium's vector envs do
-                        obs, info = env.reset()
-                        out.append((obs, 0.0, False, False, info))
-                        done[k] = False
-                    else:
-                        obs, r, term, trunc, info = env.step(a)
-                        done[k] = bool(term or trunc)
-                        out.append((obs, r, term, trunc, info))
-                # Stacked here, in parallel with the other workers: one array per key.
-                flags = np.array([o[1:4] for o in out], dtype=np.float64)
-                conn.send((_stack([o[0] for o in out]), flags, _batch_infos([o[4] for o in out])))
+                conn.send(group.step(payload))
             elif cmd == "close":
                 break
     finally:
-        for env in envs:
-            env.close()
+        group.close()
         conn.close()
 
 
@@ -105,11 +123,15 @@ class BatchedVectorEnv(VectorEnv):
 
     Args:
         num_envs: Environments in total (a multiple of ``workers``).
-        workers: Worker processes.
+        workers: Workers (each steps ``num_envs / workers`` environments).
+        inline: The calling process is one of the workers: it steps its share while the
+            ``workers - 1`` worker processes step theirs (one process and its messages fewer;
+            on 2 cores, measured faster). False: ``workers`` processes, the caller waits.
         **kwargs: Environment options (:class:`~evgrasp.envs.grasp_env.GraspEnvConfig`).
     """
 
-    def __init__(self, num_envs: int, workers: int = 2, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int, workers: int = 2, inline: bool = True,
+                 **kwargs: Any) -> None:  # fmt: skip
         if workers < 1 or num_envs < workers or num_envs % workers:
             raise EnvError(f"num_envs={num_envs} must be a positive multiple of workers={workers}")
         self.num_envs, self.workers = num_envs, workers
@@ -119,23 +141,35 @@ class BatchedVectorEnv(VectorEnv):
         # renders every moving step, and two render threads per worker measured faster).
         with worker_env(render_threads=True):
             self._conns, self._procs = [], []
-            for _ in range(workers):
+            for _ in range(workers - 1 if inline else workers):
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker, args=(child, self._per, kwargs), daemon=True)
                 p.start()
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(p)
-        self._conns[0].send(("spaces", None))
-        obs_space, act_space, metadata = self._recv(self._conns[0])
+        # Started after the processes, so that they load while this one does.
+        self._local = _EnvGroup(self._per, kwargs) if inline else None
+        if self._local is not None:
+            obs_space, act_space, metadata = self._local.spaces()
+        else:
+            self._conns[0].send(("spaces", None))
+            obs_space, act_space, metadata = self._recv(self._conns[0])
         self.single_observation_space, self.single_action_space = obs_space, act_space
         self.observation_space = batch_space(obs_space, num_envs)
         self.action_space = batch_space(act_space, num_envs)
         self.metadata = {**metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
         self.closed = False
 
-    def _gather(self) -> list:
-        return [self._recv(conn) for conn in self._conns]
+    def _run(self, cmd: str, parts: list) -> list:
+        """Send each process its part, run the local share meanwhile, gather in order."""
+        local = self._local is not None
+        for conn, part in zip(self._conns, parts[1:] if local else parts, strict=True):
+            conn.send((cmd, part))
+        mine = []
+        if local:
+            mine = [self._local.reset(*parts[0]) if cmd == "reset" else self._local.step(parts[0])]
+        return mine + [self._recv(conn) for conn in self._conns]
 
     def _recv(self, conn):
         try:
@@ -156,17 +190,17 @@ class BatchedVectorEnv(VectorEnv):
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
-        for w, conn in enumerate(self._conns):
-            conn.send(("reset", (seeds[w * self._per : (w + 1) * self._per], options)))
-        out = self._gather()
+        n = self._per
+        out = self._run(
+            "reset", [(seeds[w * n : (w + 1) * n], options) for w in range(self.workers)]
+        )
         infos = _concat_infos([i for _, i in out], [self._per] * self.workers)
         return self._concat([o for o, _ in out]), infos
 
     def step(self, actions):
         actions = np.asarray(actions)
-        for w, conn in enumerate(self._conns):
-            conn.send(("step", actions[w * self._per : (w + 1) * self._per]))
-        out = self._gather()
+        n = self._per
+        out = self._run("step", [actions[w * n : (w + 1) * n] for w in range(self.workers)])
         obs = self._concat([o for o, _, _ in out])
         flags = np.concatenate([f for _, f, _ in out])
         infos = _concat_infos([i for _, _, i in out], [self._per] * self.workers)
@@ -174,6 +208,8 @@ class BatchedVectorEnv(VectorEnv):
         return obs, rewards, terms, truncs, infos
 
     def close_extras(self, **kwargs: Any) -> None:
+        if self._local is not None:
+            self._local.close()
         for conn in self._conns:
             with contextlib.suppress(BrokenPipeError, OSError):
                 conn.send(("close", None))

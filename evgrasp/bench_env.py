@@ -114,12 +114,17 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(vector_sync_2_steps_per_s=sync, vector_async_2_steps_per_s=asyn,
                async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: 2 envs sync {sync:.0f} steps/s, async {asyn:.0f} ({asyn / sync:.2f}x)")
-    # Batched: 2 workers stepping 8 environments (4 each) on one message per worker.
-    sync = _vector_steps_per_s("sync", 8, n // 8)
-    batched = _vector_steps_per_s("batched", 8, n // 8)
-    out.update(vector_sync_8_steps_per_s=sync, vector_batched_8_steps_per_s=batched,
-               batched_speedup_2_workers=batched / sync)  # fmt: skip
-    log(f"bench: 8 envs sync {sync:.0f} steps/s, batched {batched:.0f} ({batched / sync:.2f}x)")
+    # Batched: 2 workers (this process and one other) stepping 8 and 16 environments, one
+    # message per worker and step.
+    for n_envs in (8, 16):
+        sync = _vector_steps_per_s("sync", n_envs, max(n // n_envs, 20))
+        batched = _vector_steps_per_s("batched", n_envs, max(n // n_envs, 20))
+        out[f"vector_sync_{n_envs}_steps_per_s"] = sync
+        out[f"vector_batched_{n_envs}_steps_per_s"] = batched
+        out[f"batched_{n_envs}_speedup_2_workers"] = batched / sync
+        log(f"bench: {n_envs} envs sync {sync:.0f} steps/s, batched {batched:.0f} "
+            f"({batched / sync:.2f}x)")  # fmt: skip
+    out["batched_speedup_2_workers"] = out["batched_16_speedup_2_workers"]
     # Events mode: steps cost ~30-80 ms, so the pipes' overhead no longer dominates.
     n_ev = max(4, args.event_steps // 2)
     sync = _vector_steps_per_s("sync", 2, n_ev, "events")

@@ -50,7 +50,7 @@ def read_stats(path: str, preset, quiet: bool):
     if not p.is_file():
         raise UsageError(f"recording {path!r} does not exist")
     info: list = []
-    chunks = iter_events(p, chunk=4_000_000, width=None, height=None, info_out=info)
+    chunks = iter_events(p, chunk=2_000_000, width=None, height=None, info_out=info)
     first = next(chunks, None)
     if first is None or not info:
         raise UsageError(f"{path}: no events")

@@ -212,8 +212,17 @@ def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str
     if b_off <= 0.1 * b_on:  # the brightest recording is leak-dominated
         free += ["leak_rate", "leak_sigma"]
         ratio = photocurrent(bright, base) / photocurrent(lit[0], base)
+        photo = base.pixel.leak_photo * photocurrent(bright, base)
+        share = photo / max(photo + base.pixel.leak_rate, 1e-300)
         if ratio >= 10.0:
-            free += ["leak_photo", "leak_photo_sigma"]
+            free.append("leak_photo")
+            if share >= 0.3:
+                free.append("leak_photo_sigma")
+            else:
+                held["leak_photo_sigma"] = (
+                    f"the light-driven leak is only ~{share:.0%} of the leak at the brightest "
+                    "level: add a brighter recording to measure its spread"
+                )
         else:
             held["leak_photo"] = held["leak_photo_sigma"] = (
                 "needs lit recordings 10x apart in light"
