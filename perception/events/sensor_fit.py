@@ -216,7 +216,7 @@ def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str
         share = photo / max(photo + base.pixel.leak_rate, 1e-300)
         if ratio >= 10.0:
             free.append("leak_photo")
-            if share >= 0.3:
+            if share >= 0.2:
                 free.append("leak_photo_sigma")
             else:
                 held["leak_photo_sigma"] = (
