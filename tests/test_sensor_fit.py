@@ -305,3 +305,23 @@ def test_real_moving_recording_is_not_fitted(tmp_path) -> None:
     r = json.loads(proc.stdout.strip().splitlines()[-1])
     assert r["warnings"] and "motion" in r["warnings"][0]
     assert r["measured"]["active_fraction"] > 0
+
+
+@pytest.mark.slow
+def test_full_recovery_five_cameras(tmp_path) -> None:
+    """The acceptance at full size: 5 random cameras, 320 x 240, 30 s per level."""
+    import subprocess
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "sensor_fit_recovery.py"
+    proc = subprocess.run([sys.executable, str(script), "--presets", "5", "--json"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=900)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    err = r["max_abs_rel_error"]
+    for k in ("noise_bandwidth_max", "noise_exponent", "theta_ratio", "leak_rate", "leak_photo",
+              "leak_sigma", "leak_photo_sigma"):  # fmt: skip
+        assert err[k] <= 0.10, k
+    assert err["noise_gain_sigma"] <= 0.20 and r["min_hot_recall"] >= 0.95
+    pred = r["max_abs_prediction"]
+    assert pred["median_on_rel_err"] <= 0.10 and pred["median_off_rel_err"] <= 0.10
+    assert pred["on_fraction_abs_err"] <= 0.03
