@@ -186,17 +186,17 @@ def _report_png(path: Path, recs, res) -> None:
 
     from evgrasp.perception.events.emulator import EventEmulator
     from evgrasp.perception.events.recording_stats import INTERVAL_EDGES_S, gather
-    from evgrasp.perception.events.sensor_fit import TAIL_K, _measured, _Model, hot_bounds
+    from evgrasp.perception.events.sensor_fit import TAIL_K, TailModel, hot_bounds, measured_tails
 
     hot = np.zeros(recs[0].stats.shape, bool)
     for x, y, _ in res.preset.hot_pixels:
         hot[y, x] = True
-    model = _Model(res.preset, recs)
+    model = TailModel(res.preset, recs)
     pred = model.predict(res.preset.pixel, hot_bounds(recs))
     fig, axes = plt.subplots(2, len(recs), figsize=(4.2 * len(recs), 7.0), squeeze=False)
     centres = np.sqrt(INTERVAL_EDGES_S[1:] * INTERVAL_EDGES_S[:-1])
     for j, (rec, (f_on, f_off, _, _)) in enumerate(zip(recs, pred, strict=True)):
-        m_on, m_off, *_ = _measured(rec, ~hot)
+        m_on, m_off, *_ = measured_tails(rec, ~hot)
         ax = axes[0, j]
         ax.loglog(TAIL_K, np.maximum(m_on, 1e-7), "o", color="C0", label="ON measured")
         ax.loglog(TAIL_K, np.maximum(f_on, 1e-7), "-", color="C0", label="ON fitted")

@@ -27,6 +27,12 @@ def _demo_video(tmp_path, episodes: int):
         json=True,
     )
     result = cmd_demo(args)
+    frames, fps = _frames(path)
+    return result, frames, fps
+
+
+def _frames(path) -> tuple[list[np.ndarray], float]:
+    """The MP4's frames (RGB) and its frame rate."""
     cap = cv2.VideoCapture(str(path))
     frames = []
     while True:
@@ -34,7 +40,7 @@ def _demo_video(tmp_path, episodes: int):
         if not ok:
             break
         frames.append(f[..., ::-1])
-    return result, frames, cap.get(cv2.CAP_PROP_FPS)
+    return frames, cap.get(cv2.CAP_PROP_FPS)
 
 
 def _check(frames, result) -> None:
@@ -84,13 +90,7 @@ def test_run_video_against_the_ur_rtde_emulator(tmp_path) -> None:
     finally:
         em.stop()
     assert rc == 0 and res["success"] and res["video"] == str(path), err
-    cap = cv2.VideoCapture(str(path))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f[..., ::-1])
+    frames, _ = _frames(path)
     h, w = PANEL
     assert len(frames) > 5 * FPS and frames[0].shape == (h + CAPTION_H, 3 * w, 3)
     drawn = [

@@ -118,7 +118,6 @@ class EventEmulator:
         s = self.sensor
         self._theta_on = s.theta_on.ravel().astype(f32)
         self._theta_off = s.theta_off.ravel().astype(f32)
-        self._band = self._theta_on + self._theta_off
         self._gain = s.gain.ravel().astype(f32)
         self._leak_dark = s.leak_dark.ravel().astype(f32)
         self._leak_photo = s.leak_photo.ravel().astype(f32)

@@ -233,7 +233,7 @@ def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str
     return free, held
 
 
-class _Model:
+class TailModel:
     """Tail fractions and mean rates predicted for a parameter vector (fixed virtual pixels)."""
 
     def __init__(self, base: SensorPreset, recs: list[Recording], seed: int = 0) -> None:
@@ -338,7 +338,9 @@ def _leak_grid_start(free: list[str], x: np.ndarray, cost, lo: np.ndarray, hi: n
     return best
 
 
-def _measured(rec: Recording, keep: np.ndarray):
+def measured_tails(rec: Recording, keep: np.ndarray):
+    """Measured P(n_on >= k), P(n_off >= k) over TAIL_K, mean ON / OFF rates [Hz] and the
+    pixel count, over the pixels in ``keep``."""
     on = rec.stats.counts[0][keep]
     off = rec.stats.counts[1][keep]
     f_on = np.array([(on >= k).mean() for k in TAIL_K])
@@ -359,8 +361,8 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
     if not measured_R:
         held["refractory"] = "too few short intervals to measure it"
     p0 = dataclasses.replace(base.pixel, refractory=R, hot_fraction=0.0)
-    model = _Model(base, recs)
-    meas = [_measured(r, keep) for r in recs]
+    model = TailModel(base, recs)
+    meas = [measured_tails(r, keep) for r in recs]
 
     def params(x: np.ndarray) -> PixelParams:
         vals = {}
