@@ -79,14 +79,18 @@ def bench_env(args: argparse.Namespace) -> dict:
     n = args.steps
     acts = _actions(n)
     env = gym.make(ENV_ID, obs_mode="state")
-    out["state_ee_steps_per_s"] = _steps_per_s(env, acts)
-    out["state_ee_raw_steps_per_s"] = _raw_steps_per_s(env, acts)
+    # Best of --repeat interleaved runs of each (this machine is shared: a run can lose a
+    # core for a while), as `bench io` quotes its best of 3.
+    runs = [(_steps_per_s(env, acts), _raw_steps_per_s(env, acts)) for _ in range(args.repeat)]
+    out["state_ee_steps_per_s"] = max(r[0] for r in runs)
+    out["state_ee_raw_steps_per_s"] = max(r[1] for r in runs)
+    out["state_ee_runs"] = [list(r) for r in runs]
     out["state_ee_cost_ratio"] = out["state_ee_raw_steps_per_s"] / out["state_ee_steps_per_s"]
     env.close()
     ee, raw = out["state_ee_steps_per_s"], out["state_ee_raw_steps_per_s"]
     log(f"bench: state/ee_delta_pose {ee:.0f} steps/s, raw {raw:.0f}, ratio {raw / ee:.2f}")
     env = gym.make(ENV_ID, obs_mode="state", control_mode="joint_delta")
-    out["state_joint_steps_per_s"] = _steps_per_s(env, acts)
+    out["state_joint_steps_per_s"] = max(_steps_per_s(env, acts) for _ in range(args.repeat))
     u = env.unwrapped
     u.reset(seed=0)
     t0 = time.perf_counter()
