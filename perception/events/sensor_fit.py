@@ -127,8 +127,8 @@ def photocurrent(rec: Recording, preset: SensorPreset) -> float:
     return rec.sensor_lux * preset.optics.electrons_per_lux + preset.pixel.dark_current
 
 
-def check_recordings(recs: list[Recording], base: SensorPreset) -> list[str]:
-    """Refuse what cannot be fitted (one-line :class:`EventError`); return warnings."""
+def check_recordings(recs: list[Recording], base: SensorPreset) -> None:
+    """Refuse what cannot be fitted (one-line :class:`EventError`)."""
     if sum(r.sensor_lux > 0 for r in recs) < 2:
         raise EventError("sensor fit needs recordings at two or more illuminances (REC:LUX)")
     shapes = {r.stats.shape for r in recs}
@@ -142,7 +142,6 @@ def check_recordings(recs: list[Recording], base: SensorPreset) -> list[str]:
     lux = [r.sensor_lux for r in recs if r.sensor_lux > 0]
     if len(set(lux)) < len(lux):
         raise EventError("two recordings have the same illuminance; give distinct levels")
-    warnings = []
     for r in recs:
         need = MIN_DURATION_S if r.sensor_lux > 0 else 0.5
         if r.stats.duration_s < need:
@@ -151,7 +150,6 @@ def check_recordings(recs: list[Recording], base: SensorPreset) -> list[str]:
         chk = static_check(r.stats)
         if not chk.static:
             raise EventError(f"{r.name} is not a static, steadily lit scene: {chk.reason}")
-    return warnings
 
 
 def hot_bounds(recs: list[Recording]) -> list[float | None]:
@@ -353,7 +351,8 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
     """Fit ``base``'s pixel model to the recordings (see the module docstring)."""
     from scipy.optimize import least_squares
 
-    warnings = check_recordings(recs, base)
+    check_recordings(recs, base)
+    warnings: list[str] = []
     hot_mask, hot_rate = find_hot_pixels(recs)
     keep = ~hot_mask
     R, measured_R = refractory(recs, base.pixel.refractory)
