@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -11,6 +12,17 @@ import pytest
 import evgrasp  # noqa: F401
 
 sys.path.insert(0, str(Path(__file__).parent))
+
+# CI replays the same examples every run (a failure there is reproducible); elsewhere
+# hypothesis searches afresh, which is how it finds new edge cases.
+try:
+    from hypothesis import settings as _hypothesis_settings
+except ImportError:  # hypothesis is a test extra; plain runs of single files may lack it
+    pass
+else:
+    _hypothesis_settings.register_profile("evgrasp-ci", derandomize=True, print_blob=True)
+    if os.environ.get("CI"):
+        _hypothesis_settings.load_profile("evgrasp-ci")
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 """Reference data beside the project root (``../shared/data``); absent on some machines."""

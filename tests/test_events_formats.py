@@ -52,6 +52,11 @@ def recordings(draw) -> np.ndarray:
 def test_every_pair_of_formats_round_trips_exactly(tmp_path_factory, source, ev) -> None:
     folder = tmp_path_factory.mktemp(source)
     name, kw = TARGETS[source]
+    if source == "dat" and ev["t"][0] >= 1 << 32:  # refused as a source too, never wrapped
+        with pytest.raises(EventError, match="DAT cannot store a first event time"):
+            write_events(folder / name, ev, 640, 480, **kw)
+        assert not list(folder.iterdir())  # nothing half-written
+        return
     src = write_events(folder / name, ev, 640, 480, **kw)
     assert np.array_equal(read_events(src)[0], ev)
     for target, (tname, tkw) in TARGETS.items():
