@@ -124,18 +124,25 @@ def test_reader_is_lazy_and_labels_match_the_events(reference) -> None:
         assert 0.25 < T[2, 3] < 0.45  # the cube below the camera at the observation pose
         x0, y0, x1, y1 = lab["cube_box_xyxy"]
         assert s["mask"][y0:y1, x0:x1].any() and s["mask"].sum() == (s["mask"] > 0).sum()
-        # The transparent cube over the black sponge is an event hole: fewer events per pixel
-        # inside its silhouette than on the sponge around it.
-        ev = s["events"]
-        inside = s["mask"][ev["y"], ev["x"]] > 0
-        ring = np.zeros_like(s["mask"])
-        ring[max(y0 - 20, 0) : y1 + 20, max(x0 - 20, 0) : x1 + 20] = 1
-        ring[s["mask"] > 0] = 0
-        around = ring[ev["y"], ev["x"]] > 0
-        assert inside.sum() / s["mask"].sum() < 0.5 * around.sum() / ring.sum()
-        assert lab["events"] == len(ev) and np.all(np.diff(ev["t"]) >= 0)
+        assert lab["events"] == len(s["events"]) and np.all(np.diff(s["events"]["t"]) >= 0)
         with pytest.raises(IndexError):
             ds[len(ds)]
+        # The transparent cube over the black sponge is an event hole: fewer events per pixel
+        # inside its silhouette than on the sponge around it, in every sample, and by over 2x
+        # on average (one 0.2 s sample ranges 0.2-0.7 with the scene's random light and shade).
+        ratios = [_hole_contrast(ds[i]) for i in range(len(ds))]
+        assert max(ratios) < 1.0 and np.mean(ratios) < 0.5, ratios
+
+
+def _hole_contrast(s: dict) -> float:
+    """Events per pixel inside the cube's mask over those in a 20 px ring around it."""
+    x0, y0, x1, y1 = s["labels"]["cube_box_xyxy"]
+    ev = s["events"]
+    ring = np.zeros_like(s["mask"])
+    ring[max(y0 - 20, 0) : y1 + 20, max(x0 - 20, 0) : x1 + 20] = 1
+    ring[s["mask"] > 0] = 0
+    inside = (s["mask"][ev["y"], ev["x"]] > 0).sum() / s["mask"].sum()
+    return float(inside / ((ring[ev["y"], ev["x"]] > 0).sum() / ring.sum()))
 
 
 def test_other_datasets_and_foreign_folders_are_refused(reference, tmp_path) -> None:

@@ -45,8 +45,11 @@
       <geom name="palm" type="box" size="0.065 0.02 0.01" pos="0 0 0.105"/>
 
       <!-- Wrist bracket: event camera on -y, depth camera on +y, both tilted 15 deg toward the tool
-           axis. MuJoCo cameras look down their -z axis (OpenCV: +z); see evgrasp.envs.cameras. -->
-      <body name="camera_bracket">
+           axis. MuJoCo cameras look down their -z axis (OpenCV: +z); see evgrasp.envs.cameras.
+           gravcomp: the whole tool is the payload UR's controller compensates; without it the
+           bracket's 0.24 kg sags the arm by ~0.4 mrad, and the slow creep that follows makes a
+           "still" arm move by tens of urad. -->
+      <body name="camera_bracket" gravcomp="1">
         <geom name="bracket_plate" class="camera_housing" size="0.02 0.11 0.004" pos="0 0 0.03"/>
         <geom name="event_camera_housing" class="camera_housing" size="0.022 0.022 0.03"
               pos="0 -0.095 0.045"/>
