@@ -61,3 +61,15 @@ def arm_dof_indices(model) -> np.ndarray:
 def arm_actuator_indices(model) -> np.ndarray:
     """Actuator ids of the six arm servos, in UR order. Shape (6,)."""
     return np.array([model.actuator(n).id for n in ARM_ACTUATORS])
+
+
+def contiguous(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as a slice when they are consecutive and ascending, else unchanged.
+
+    Indexing a MuJoCo array by a slice reads and writes in place without numpy's fancy-index
+    gather/scatter: the hot loops (servo ramp, observations) index with it.
+    """
+    idx = np.asarray(indices)
+    if idx.ndim == 1 and len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx

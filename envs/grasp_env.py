@@ -58,6 +58,7 @@ from evgrasp.envs.scene import (
     SceneOptions,
     arm_dof_indices,
     arm_qpos_indices,
+    contiguous,
     sponge_top_world,
 )
 from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
@@ -192,7 +193,8 @@ class TransparentCubeGraspEnv(gym.Env):
         self.robot = MujocoRobot(self.model, self.data)
         self._n_sub = round(cfg.control_dt / self.robot.control_period_s)
         self.ik = IKController(config=IKConfig(dt=cfg.control_dt))
-        self._qa, self._va = arm_qpos_indices(self.model), arm_dof_indices(self.model)
+        self._qa = contiguous(arm_qpos_indices(self.model))
+        self._va = contiguous(arm_dof_indices(self.model))
         jr = self.model.jnt_range[[self.model.joint(j).id for j in ARM_JOINTS]]
         self._q_lo, self._q_hi = jr[:, 0] + math.radians(3), jr[:, 1] - math.radians(3)
         self._cube_geom = self.model.geom("cube").id
@@ -219,6 +221,12 @@ class TransparentCubeGraspEnv(gym.Env):
             self._window = EventWindow((p.height, p.width), cfg.window_s, factor)
             self._renderer = SceneRenderer(self.model)
         self.observation_space = self._make_obs_space()
+        # _obs's buffer: joint_pos, joint_vel, gripper, tcp_pose, cube_pose, and their bounds.
+        self._obs_buf = np.zeros(28)
+        keys = ("joint_pos", "joint_vel", "gripper", "tcp_pose")
+        sp = self.observation_space
+        self._obs_lo = np.concatenate([sp[k].low for k in keys] + [_POSE_LO]).astype(float)
+        self._obs_hi = np.concatenate([sp[k].high for k in keys] + [_POSE_HI]).astype(float)
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
 
     # ------------------------------------------------------------------------ set-up
@@ -448,15 +456,19 @@ class TransparentCubeGraspEnv(gym.Env):
         d = self.data
         n_pads = 0
         if d.ncon:
-            g = d.contact.geom[: d.ncon]
-            cube = self._cube_geom
-            # The geom on the other side of each contact with the cube.
-            other = np.concatenate([g[g[:, 0] == cube, 1], g[g[:, 1] == cube, 0]])
-            n_pads = int(self._pads[0] in other) + int(self._pads[1] in other)
-        cube_pos = d.xpos[self._cube_body]
-        lift = float(cube_pos[2]) - self._cube_half - self._sponge_top
-        dx, dy, dz = d.site_xpos[self._tcp_site] - cube_pos
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            cube, (left, right) = self._cube_geom, self._pads
+            # A few contacts per step: a loop over Python ints beats numpy's per-call cost.
+            touching = set()
+            for g1, g2 in d.contact.geom[: d.ncon].tolist():
+                if g1 == cube:
+                    touching.add(g2)
+                elif g2 == cube:
+                    touching.add(g1)
+            n_pads = (left in touching) + (right in touching)
+        x, y, z = d.xpos[self._cube_body].tolist()
+        lift = z - self._cube_half - self._sponge_top
+        tx, ty, tz = d.site_xpos[self._tcp_site].tolist()
+        dist = math.sqrt((tx - x) ** 2 + (ty - y) ** 2 + (tz - z) ** 2)
         if n_pads == 2:
             phase = "lifted" if lift > 0.005 else "grasped"
         else:
@@ -474,19 +486,23 @@ class TransparentCubeGraspEnv(gym.Env):
         return self.data.qpos[self._cube_adr : self._cube_adr + 7].copy()
 
     def _obs(self) -> dict[str, np.ndarray]:
-        d, f32 = self.data, np.float32
-        tcp = np.empty(7)
-        tcp[:3] = d.site_xpos[self._tcp_site]
-        mujoco.mju_mat2Quat(tcp[3:], d.site_xmat[self._tcp_site])
-        travel = min(max(d.qpos[self._finger] / FINGER_CLOSED, 0.0), 1.0)
-        obs = {
-            "joint_pos": d.qpos[self._qa].astype(f32),
-            "joint_vel": np.clip(d.qvel[self._va], -MAX_JOINT_VEL, MAX_JOINT_VEL).astype(f32),
-            "gripper": np.array([travel, d.ctrl[self.robot._grip] / 255.0], dtype=f32),
-            "tcp_pose": np.clip(tcp, _POSE_LO, _POSE_HI).astype(f32),
-        }
-        if self.config.obs_mode == "state":
-            obs["cube_pose"] = np.clip(self.cube_pose(), _POSE_LO, _POSE_HI).astype(f32)
+        # One float64 buffer, clipped to the space's bounds and cast once; the keys are views
+        # into that fresh float32 array (a new one per step: nothing is shared between steps).
+        d, b = self.data, self._obs_buf
+        b[0:6] = d.qpos[self._qa]
+        b[6:12] = d.qvel[self._va]
+        b[12] = d.qpos[self._finger] / FINGER_CLOSED
+        b[13] = d.ctrl[self.robot._grip] / 255.0
+        b[14:17] = d.site_xpos[self._tcp_site]
+        mujoco.mju_mat2Quat(b[17:21], d.site_xmat[self._tcp_site])
+        state = self.config.obs_mode == "state"
+        if state:
+            b[21:28] = d.qpos[self._cube_adr : self._cube_adr + 7]
+        np.clip(b, self._obs_lo, self._obs_hi, out=b)
+        f = b.astype(np.float32)
+        obs = {"joint_pos": f[0:6], "joint_vel": f[6:12], "gripper": f[12:14], "tcp_pose": f[14:21]}
+        if state:
+            obs["cube_pose"] = f[21:28]
         else:
             obs["events"] = self._window.counts()
             obs["depth"] = self._depth()

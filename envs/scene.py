@@ -24,6 +24,7 @@ from evgrasp.assets.arm import (  # noqa: F401  (re-exported: the scene's arm na
     arm_actuator_indices,
     arm_dof_indices,
     arm_qpos_indices,
+    contiguous,
 )
 from evgrasp.assets.models import compile_spec, world_spec
 from evgrasp.envs.errors import SceneError

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.envs.cameras import site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.envs.scene import arm_actuator_indices, arm_dof_indices, arm_qpos_indices
+from evgrasp.envs.scene import (
+    arm_actuator_indices,
+    arm_dof_indices,
+    arm_qpos_indices,
+    contiguous,
+)
 from evgrasp.perception.events import EventEmulator
 
 FINGER_CLOSED = 0.0425
@@ -30,7 +37,7 @@ class MujocoRobot:
         self.model, self.data = model, data
         self._qa = arm_qpos_indices(model)
         self._va = arm_dof_indices(model)
-        self._act = arm_actuator_indices(model)
+        self._act = contiguous(arm_actuator_indices(model))
         self._grip = model.actuator("gripper").id
         self._finger = model.joint("left_finger_joint").qposadr[0]
         self._finger_dof = model.joint("left_finger_joint").dofadr[0]
@@ -44,6 +51,7 @@ class MujocoRobot:
         kv = -model.actuator_biasprm[self._act, 2]
         self._lead = kv / kp
         self._q_prev: np.ndarray | None = None
+        self._ramps: dict[int, np.ndarray] = {}  # ramp fractions (n, 1) per length n
 
     def _step(self, n: int = 1) -> None:
         for _ in range(n):
@@ -80,22 +88,30 @@ class MujocoRobot:
         """Ramp the joint target linearly to ``q_goal`` [rad] over ``n`` control periods.
 
         The same as ``n`` :meth:`servo_joints` calls on the interpolated targets, with less
-        Python overhead per period (the Gymnasium environment's inner loop).
+        Python overhead per period (the Gymnasium environment's inner loop: every
+        microsecond here is ~0.2 % of an environment step).
         """
         q_goal = np.asarray(q_goal, dtype=float)
-        if q_goal.shape != (6,) or not np.all(np.isfinite(q_goal)):
+        # One finiteness test for all six (a NaN or inf makes the sum non-finite).
+        if q_goal.shape != (6,) or not math.isfinite(q_goal.sum()):
             raise ControllerError(f"joint target must be 6 finite values, got {q_goal}")
         q0 = self._q_prev if self._q_prev is not None else q_goal
         dq = q_goal - q0
-        lead = self._lead * dq / (n * self.control_period_s)
-        targets = q0 + np.outer(np.arange(1, n + 1) / n, dq) + lead
-        ctrl, act, m, d = self.data.ctrl, self._act, self.model, self.data
+        frac = self._ramps.get(n)
+        if frac is None:
+            frac = self._ramps[n] = (np.arange(1, n + 1) / n)[:, None]
+        # Constant velocity feed-forward over the ramp: kv/kp * dq / duration.
+        targets = frac * dq + (q0 + self._lead * dq / (n * self.control_period_s))
+        ctrl, act, m, d, k = self.data.ctrl, self._act, self.model, self.data, self._steps
+        on_step = self.on_step
         for target in targets:
             ctrl[act] = target
-            for _ in range(self._steps):
+            if on_step is None:
+                mujoco.mj_step(m, d, k)
+                continue
+            for _ in range(k):
                 mujoco.mj_step(m, d)
-                if self.on_step is not None:
-                    self.on_step(m, d)
+                on_step(m, d)
         self._q_prev = q_goal
         self.commands += n
 
@@ -127,7 +143,7 @@ class MujocoRobot:
 
     def set_gripper(self, position: float) -> None:
         """Set the gripper command 0..255 without waiting (one call per control step)."""
-        self.data.ctrl[self._grip] = float(np.clip(position, 0.0, 255.0))
+        self.data.ctrl[self._grip] = min(max(float(position), 0.0), 255.0)
 
     def gripper_holding(self) -> bool:
         travel = self.data.qpos[self._finger]
