@@ -3,8 +3,9 @@
 1. **Per pixel**: the posterior of ``z = log(reflectance)`` on the grid of
    :mod:`.forward`, from the ON and OFF counts under the preset's noise model (Poisson counts
    at the mixture of mismatch draws: over-dispersion), summarised as mean and variance on each
-   branch of the rate curve. Counts repeat across pixels, so the likelihood is computed once
-   per distinct (ON, OFF[, gain bin]) pair.
+   branch of the rate curve, the variance held at or above the mismatch floor (the spread of
+   levels that give one rate: :func:`~.forward.mismatch_floor`). Counts repeat across
+   pixels, so the likelihood is computed once per distinct (ON, OFF[, gain bin]) pair.
 2. **Branch**: where the rate curve is not monotone (HD sensors: rates rise then fall toward the
    dark end), a pixel takes the branch most of its neighbourhood's posterior mass is on.
 3. **Hot pixels** (counts the model cannot produce, or ten times their neighbourhood) get no
@@ -120,6 +121,8 @@ def pixel_posterior(
     dark = cv2.GaussianBlur(p_dark.astype(np.float32), (0, 0), 4.0) > 0.5
     zi = np.where(dark.ravel(), zd[inv], zb[inv]).reshape(shape)
     vi = np.where(dark.ravel(), vd[inv], vb[inv]).reshape(shape)
+    # No window pins a pixel below the mismatch floor (forward.mismatch_floor).
+    vi = np.maximum(vi, np.interp(zi, z, table.floor))
     hot = _hot(counts, duration, table)
     return PixelPosterior(zi, vi, hot, dark & (table.peak > 0))
 
