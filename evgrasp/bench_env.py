@@ -2,7 +2,8 @@
 
 Measured in one run: ``state`` mode (both control modes) against the raw cost of its physics
 substeps plus one IK solve on the same action sequence; ``events`` mode at 160x120 and 640x480
-with the arm moving (random actions) and still (zero actions); and sync vs async vector envs.
+with the arm moving (random actions) and still (zero actions), and the render-bound limit of a
+moving step (a bare render of the same two cameras); and sync vs async vector envs.
 """
 
 from __future__ import annotations
@@ -51,6 +52,18 @@ def _raw_steps_per_s(env, actions: np.ndarray) -> float:
         d.ctrl[act] = ik.step(T, d.qpos[qa])
         mujoco.mj_step(m, d, nstep=u._n_sub)
     return len(actions) / (time.perf_counter() - t0)
+
+
+def _render_steps_per_s(env, n: int) -> float:
+    """The render-bound limit of a moving events step: the event camera's radiance and the
+    depth camera's depth, rendered bare (no physics, emulator or observation), per second."""
+    u = env.unwrapped
+    u.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        u._renderer.radiance(u.data)
+        u._render_depth()
+    return n / (time.perf_counter() - t0)
 
 
 def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "state") -> float:
@@ -110,8 +123,10 @@ def bench_env(args: argparse.Namespace) -> dict:
         still = np.zeros((args.event_steps, 7), np.float32)
         still[:, 6] = -1
         out[f"{key}_still_steps_per_s"] = _steps_per_s(env, still)
+        out[f"{key}_render_bound_steps_per_s"] = _render_steps_per_s(env, args.event_steps)
         env.close()
-        log(f"bench: {key}: moving {out[f'{key}_moving_steps_per_s']:.1f} steps/s, still "
+        log(f"bench: {key}: moving {out[f'{key}_moving_steps_per_s']:.1f} steps/s (bare "
+            f"render {out[f'{key}_render_bound_steps_per_s']:.1f}), still "
             f"{out[f'{key}_still_steps_per_s']:.1f}")  # fmt: skip
     sync = _vector_steps_per_s("sync", 2, n // 4)
     asyn = _vector_steps_per_s("async", 2, n // 4)
