@@ -16,10 +16,13 @@
    all smaller scales. It fills hot pixels and gives the uncertainty reported.
 5. **Spatial prior**: total variation, minimising ``sum_i (z_i - u_i)^2 / (2 var_i) +
    lambda TV(u)`` (Chambolle and Pock 2011, started from the pilot). The data term is in units
-   of each pixel's own posterior variance, so the counts set how much each pixel is smoothed;
-   ``lambda`` = :data:`TV_LAMBDA` (:data:`TV_LAMBDA_FLAT` with a flat field) is a constant of
-   the method (measured over images, lux and windows with ``evgrasp reconstruct --sim``), not
-   a per-image setting.
+   of each pixel's own posterior variance, so the counts set how much each pixel is smoothed
+   against the others; the strength is ``lambda = TV_STRENGTH / sqrt(mean var)``
+   (:func:`tv_weight`): in units of log reflectance, a TV weight proportional to the image's
+   mean noise standard deviation, as for total-variation denoising of Gaussian noise. One
+   constant of the method, measured with ``evgrasp reconstruct --sim`` (it is best within
+   0.3 dB on every image, illuminance, window and flat-field case tried), not a per-image
+   setting.
 """
 
 from __future__ import annotations
@@ -35,11 +38,11 @@ SCALES = (0.0, 0.8, 1.6, 3.2, 6.4, 12.8)
 """Pooling scales (Gaussian sigma in [px])."""
 ICI_GAMMA = 2.0
 """Half-width of the ICI confidence intervals in posterior standard deviations."""
-TV_LAMBDA = 2.0
-"""TV weight in units of the per-pixel noise (see step 5)."""
-TV_LAMBDA_FLAT = 3.0
-"""The same with a flat field: the gain's fixed pattern is gone from the noise, so what is
-left is smoother and a larger weight is best (measured over the same set)."""
+TV_STRENGTH = 1.1
+"""TV weight in units of log reflectance per unit of mean noise standard deviation (step 5).
+Measured over natural photos at 30 and 300 lux, 10 and 20 s, with and without a flat field:
+1.1 was within 0.3 dB of the best of 0.9 / 1.1 / 1.3 in every case; the fixed weights it
+replaces (2 without, 3 with a flat field) lost up to 0.7 dB at 300 lux."""
 TV_ITERATIONS = 150
 GAIN_BINS = 12
 _CHUNK = 256
@@ -167,11 +170,18 @@ def pool(post: PixelPosterior) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return z_sel, v_sel, scale
 
 
+def tv_weight(post: PixelPosterior) -> float:
+    """Step 5's ``lambda`` from the posteriors: ``TV_STRENGTH / sqrt(mean var)`` over the
+    pixels that are not hot."""
+    ok = ~post.hot & np.isfinite(post.var)
+    return TV_STRENGTH / float(np.sqrt(np.mean(post.var[ok]))) if ok.any() else TV_STRENGTH
+
+
 def total_variation(
     z: np.ndarray,
     var: np.ndarray,
     start: np.ndarray,
-    lam: float = TV_LAMBDA,
+    lam: float,
     iterations: int = TV_ITERATIONS,
 ) -> np.ndarray:
     """Step 5: the variance-weighted TV estimate of z (primal-dual iterations from ``start``).

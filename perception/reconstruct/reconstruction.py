@@ -15,11 +15,10 @@ import numpy as np
 from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.reconstruct.estimator import (
-    TV_LAMBDA,
-    TV_LAMBDA_FLAT,
     pixel_posterior,
     pool,
     total_variation,
+    tv_weight,
 )
 from evgrasp.perception.reconstruct.forward import RHO_RANGE, rate_table
 from evgrasp.perception.reconstruct.motion import MotionReport, detect_motion
@@ -112,8 +111,9 @@ def reconstruct_counts(
         table = rate_table(preset, lux, gain_sigma=sigma)
         post = pixel_posterior(counts, duration, table, None if gain is None else gain.gain)
         pilot, var, scale = pool(post)
-        lam = TV_LAMBDA if gain is None else TV_LAMBDA_FLAT
-        z = total_variation(post.z, np.where(post.hot, np.inf, post.var), pilot, lam=lam)
+        z = total_variation(
+            post.z, np.where(post.hot, np.inf, post.var), pilot, lam=tv_weight(post)
+        )
         rho = np.exp(z)
         if not estimated:
             break
