@@ -14,8 +14,9 @@ Health, checked before every command the link sends: both RTDE connections up, f
 (the RTDE timestamp advances within ``stall_timeout_s``), no protective / emergency stop or
 safety fault, also every 10 ms between requests. A fault is latched: the link tells the
 parent, then sends one stop request (servoStop, stopJ, stopScript) unless the link is lost,
-and answers every later request with the same fault; the parent also sends ``stop`` over the
-dashboard.
+followed by ``stop`` over the dashboard when ur_rtde cannot confirm it (while the robot is
+protective-stopped it may not send it at all), and answers every later request with the same
+fault; the parent also sends ``stop`` over the dashboard when the link is lost, dead or hung.
 """
 
 from __future__ import annotations
@@ -90,16 +91,29 @@ class _Link:
             self.stop(end_script=True)
 
     def stop(self, end_script: bool) -> None:
-        """servoStop + stopJ (+ stopScript); the first failure ends the sequence."""
+        """servoStop + stopJ (+ stopScript); the first failure ends the sequence.
+
+        While the robot is protective- or emergency-stopped, ur_rtde's servoStop gives up
+        waiting for the script's answer and returns False; when the script was not ready for
+        a command it gives up before sending anything (measured against ``evgrasp ursim``:
+        under load, now and then no stop request arrived). An unconfirmed stop is therefore
+        followed by ``stop`` over the dashboard, which ends the program either way."""
         if self.ctrl is None:
             return
         c = self.ctrl
         calls = [c.servoStop, lambda: c.stopJ(2.0)] + ([c.stopScript] if end_script else [])
         for call in calls:
             try:
-                call()
+                if call() is False:  # unconfirmed, maybe not sent (see above)
+                    break
             except Exception:
                 break
+        else:
+            return
+        if not self.lost:
+            reply = dashboard_stop(self.s.host)
+            print(f"robot link: stop request unconfirmed over RTDE; dashboard stop: {reply}",
+                  file=sys.stderr, flush=True)  # fmt: skip
 
     def state(self) -> tuple[list[float], list[float]]:
         return list(self.recv.getActualQ()), list(self.recv.getActualQd())

@@ -9,7 +9,8 @@ every servo target and of every waypoint of a joint move (sampled every 0.05 rad
 the workspace box (UR base frame); speeds and accelerations are capped. Health, checked by the
 link before every command: connections, fresh data (the RTDE timestamp must advance),
 protective and emergency stop bits. On a fault the link sends one stop request (servoStop,
-stopJ, stopScript) unless the link is lost, the fault is latched, and every later call raises
+stopJ, stopScript; ``stop`` over the dashboard when ur_rtde cannot confirm it) unless the
+link is lost, the fault is latched, and every later call raises
 :class:`~evgrasp.controllers.errors.RobotFault` without sending anything; a lost, dead or hung
 link is also answered by ``stop`` over the dashboard. ``close()`` (also on Ctrl-C or any
 exception, via ``with``) stops the script and disconnects.

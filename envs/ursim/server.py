@@ -394,9 +394,14 @@ class UrSimServer:
             self.rejected += 1
         if self.stop_latency_ms is not None and cmd not in STOPS:
             self.after_stop += 1
-        if cmd in STOPS and self.fault_time is not None and self.stop_latency_ms is None:
+        if cmd in STOPS:
+            self._stop_requested(str(NAMES.get(cmd)), now)
+
+    def _stop_requested(self, name: str, now: float) -> None:
+        """Latency of the first stop request (RTDE or dashboard) after an injected fault."""
+        if self.fault_time is not None and self.stop_latency_ms is None:
             self.stop_latency_ms = (now - self.fault_time) * 1e3
-            self.log(f"stop request {NAMES.get(cmd)} {self.stop_latency_ms:.1f} ms after fault")
+            self.log(f"stop request {name} {self.stop_latency_ms:.1f} ms after fault")
 
     def _monitor(self) -> None:
         """Completes blocking commands and enforces the watchdog."""
@@ -485,6 +490,7 @@ class UrSimServer:
             self.plant.protective_stop = False
             return "Protective stop releasing"
         if low == "stop":
+            self._stop_requested("dashboard stop", time.monotonic())
             self.plant.stop()
             self.program_running = False
             self.dashboard_stops += 1
