@@ -67,7 +67,14 @@ class EpisodeVideo:
     def __init__(self, path: str | Path, model: mujoco.MjModel) -> None:
         self.path, self.model = Path(path), model
         h, w = PANEL
-        self._renderer = mujoco.Renderer(model, h, w)
+        # No multisampling for the viewer's panel (the context reads it when created): on
+        # llvmpipe the MSAA resolve is half the frame's cost (9 -> 4 ms at 400x300, measured).
+        quality = model.vis.quality
+        samples, quality.offsamples = quality.offsamples, 0
+        try:
+            self._renderer = mujoco.Renderer(model, h, w)
+        finally:
+            quality.offsamples = samples
         self._cam = mujoco.MjvCamera()
         self._cam.lookat[:] = [0.0, 0.45, 0.15]
         self._cam.distance, self._cam.azimuth, self._cam.elevation = 1.25, 140.0, -28.0
