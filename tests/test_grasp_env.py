@@ -123,8 +123,8 @@ def test_binned_still_path_keeps_the_emulators_statistics():
     em.reset(img)
     # 10 s: past the start-up of the exact path's leak phases (a few % low in the first 2 s).
     exact = em.accumulate_static(img, 10.0).reshape(2, 120, 4, 160, 4).sum(axis=(2, 4))
-    mean = 10.0 * em.binned_static_rates(img, 4)
     sampler = em.binned_still(img, 4)
+    mean = 10.0 * sampler.rates
     binned = sum(sampler.step(sampler.t + 0.02) for _ in range(500))
     for c in (0, 1):
         assert abs(exact[c].sum() / mean[c].sum() - 1) < 0.03

@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from evgrasp.perception.events.pixel import SensorInstance, noise_rates
+from evgrasp.perception.events.pixel import SensorInstance, static_event_split
 
 
 class BinnedStill:
     """ON / OFF counts per ``factor`` x ``factor`` bin of a still scene, per time step.
+
+    ``rates``: the mean ON / OFF rates [Hz] per bin (noise plus leak), shape (2, H / f, W / f).
 
     Args:
         lam: Photocurrent [e-/s], shape (H, W).
@@ -31,22 +33,15 @@ class BinnedStill:
 
     def __init__(self, lam: np.ndarray, sensor: SensorInstance, pixel, factor: int,
                  t0: float, rng: np.random.Generator) -> None:  # fmt: skip
-        from evgrasp.perception.events.pixel import expected_static_rates
-
         lam = lam.astype(np.float64)
         h, w = lam.shape
         f = int(factor)
         self.factor, self.rng, self.t = f, rng, float(t0)
         self.shape = (h // f, w // f)
-        e_on, e_off = expected_static_rates(lam, sensor, pixel)
-        r_on, r_off = noise_rates(lam, sensor, pixel)
-        r = r_on + r_off
-        with np.errstate(divide="ignore", invalid="ignore"):
-            noise_total = np.where(r_off > 0, e_off * r / r_off, 0.0)
-            noise_on = np.where(r > 0, noise_total * r_on / r, 0.0)
-        leak = np.maximum(e_on - noise_on, 0.0)  # leak events [Hz]
+        noise_on, noise_off, leak = static_event_split(lam, sensor, pixel)
         bins = lambda a: a.reshape(h // f, f, w // f, f).sum(axis=(1, 3))  # noqa: E731
-        self.noise = np.stack([bins(noise_on), bins(e_off)])  # [Hz] per bin
+        self.noise = np.stack([bins(noise_on), bins(noise_off)])  # [Hz] per bin
+        self.rates = self.noise + np.stack([bins(leak), np.zeros(self.shape)])
         flat = leak.ravel()
         self._idx = np.flatnonzero(flat > 0)
         self._period = 1.0 / flat[self._idx]

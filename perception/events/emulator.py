@@ -27,7 +27,6 @@ from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import (
     SensorInstance,
     drift_suppression,
-    expected_static_rates,
     log_diffusion,
     photoreceptor_bandwidth,
 )
@@ -281,18 +280,6 @@ class EventEmulator:
         for out in self._static_chunks(r_on, r_off, t_end, 4 * MAX_CHUNK_EVENTS, counts_only=True):
             counts += out.counts
         return counts.reshape(2, *self.shape).astype(np.int32)
-
-    def binned_static_rates(self, image: np.ndarray, factor: int) -> np.ndarray:
-        """Mean ON / OFF rates [Hz] of a static ``image``, summed over ``factor`` x ``factor``
-        pixel bins (this sensor's own mismatch, hot pixels and leak included). Shape (2, H / f,
-        W / f). The counts of a bin of many independent pixels over a window are close to
-        Poisson with these rates (superposition): the cheap static path of binned outputs."""
-        lam = self.photocurrent(image)
-        on, off = expected_static_rates(lam.astype(np.float64), self.sensor, self.preset.pixel)
-        h, w = self.shape
-        f = int(factor)
-        rates = np.stack([on, off]).reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
-        return rates
 
     def binned_still(self, image: np.ndarray, factor: int):
         """A :class:`~.binned.BinnedStill` sampler of a still ``image`` from the present time:

@@ -220,17 +220,14 @@ class SensorInstance:
         replaces the random draw.
         """
         p.validate()
-        floor = 0.25  # thresholds never fall below a quarter of nominal
-        th_on = p.theta_on * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
-        th_off = p.theta_off * np.maximum(1 + p.theta_mismatch * rng.standard_normal(shape), floor)
-        gain = np.exp(p.noise_gain_sigma * rng.standard_normal(shape))
-        z = rng.standard_normal(shape)
-        leak = lognormal_mean(p.leak_rate, p.leak_sigma, z)
+        z_on, z_off, z_gain, z_leak = (rng.standard_normal(shape) for _ in range(4))
         hot = np.zeros(shape)
         is_hot = rng.random(shape) < p.hot_fraction
         hot[is_hot] = p.hot_rate * np.exp(p.hot_sigma * rng.standard_normal(int(is_hot.sum())))
         # Drawn last, so that a preset without photo leak keeps the sensors it always had.
-        photo = lognormal_mean(p.leak_photo, p.leak_photo_sigma, rng.standard_normal(shape))
+        z_photo = rng.standard_normal(shape)
+        s = cls.from_normals(p, z_on, z_off, z_gain, z_leak, z_photo, hot)
+        leak = s.leak_dark
         if math.isfinite(p.leak_max):
             # Truncated log-normal: redraw the few leaks above the limit (same rng: same sensor).
             for _ in range(64):
@@ -241,14 +238,31 @@ class SensorInstance:
                                              rng.standard_normal(int(above.sum())))  # fmt: skip
             np.minimum(leak, p.leak_max, out=leak)
         if hot_pixels is not None:
-            hot = np.zeros(shape)
+            s.hot = np.zeros(shape)
             for x, y, rate in hot_pixels:
                 if not (0 <= int(y) < shape[0] and 0 <= int(x) < shape[1]):
                     raise EventError(
                         f"hot pixel ({x}, {y}) is outside the {shape[1]}x{shape[0]} sensor"
                     )
-                hot[int(y), int(x)] = float(rate)
-        return cls(th_on, th_off, gain, leak, photo, hot)
+                s.hot[int(y), int(x)] = float(rate)
+        return s
+
+    @classmethod
+    def from_normals(cls, p: PixelParams, z_on: np.ndarray, z_off: np.ndarray,
+                     z_gain: np.ndarray, z_leak: np.ndarray, z_photo: np.ndarray,
+                     hot: np.ndarray) -> SensorInstance:  # fmt: skip
+        """The mismatch law applied to given standard normals (one array per parameter, of
+        the sensor's shape; ``hot`` as the attribute): :meth:`sample` draws them at random,
+        the sensor fit uses fixed stratified ones. The leak is not truncated here."""
+        floor = 0.25  # thresholds never fall below a quarter of nominal
+        return cls(
+            p.theta_on * np.maximum(1 + p.theta_mismatch * z_on, floor),
+            p.theta_off * np.maximum(1 + p.theta_mismatch * z_off, floor),
+            np.exp(p.noise_gain_sigma * z_gain),
+            lognormal_mean(p.leak_rate, p.leak_sigma, z_leak),
+            lognormal_mean(p.leak_photo, p.leak_photo_sigma, z_photo),
+            hot,
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -318,6 +332,21 @@ def expected_static_rates(
     total = 1.0 / mean_interval
     frac_on = p_leak + (1 - p_leak) * np.where(r > 0, r_on / np.maximum(r, 1e-300), 0.0)
     return total * frac_on, total * (1 - frac_on)
+
+
+def static_event_split(
+    lam: np.ndarray, sensor: SensorInstance, p: PixelParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean rates [Hz] of a static pixel's noise ON, noise OFF and leak events (the renewal
+    split of :func:`expected_static_rates`: an interval ends in noise of either polarity, in
+    the ratio of the hazards, or in a leak event). Shapes as ``lam``."""
+    r_on, r_off = noise_rates(lam, sensor, p)
+    e_on, e_off = expected_static_rates(lam, sensor, p)
+    r = r_on + r_off
+    with np.errstate(divide="ignore", invalid="ignore"):
+        noise_total = np.where(r_off > 0, e_off * r / r_off, 0.0)
+        noise_on = np.where(r > 0, noise_total * r_on / r, 0.0)
+    return noise_on, e_off, np.maximum(e_on - noise_on, 0.0)
 
 
 def simulate_reference(

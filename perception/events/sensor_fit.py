@@ -38,13 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from evgrasp.perception.events.errors import EventError
-from evgrasp.perception.events.pixel import (
-    PixelParams,
-    SensorInstance,
-    expected_static_rates,
-    lognormal_mean,
-    noise_rates,
-)
+from evgrasp.perception.events.pixel import PixelParams, SensorInstance, static_event_split
 from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.events.recording_stats import RecordingStats, static_check
 
@@ -247,32 +241,18 @@ class TailModel:
         self.lam = np.array([photocurrent(r, base) for r in recs])
 
     def sensor(self, p: PixelParams) -> SensorInstance:
-        z, floor, shape = self.z, 0.25, (1, VIRTUAL_PIXELS)
-        th_on = p.theta_on * np.maximum(1 + p.theta_mismatch * z["on"], floor)
-        th_off = p.theta_off * np.maximum(1 + p.theta_mismatch * z["off"], floor)
-        return SensorInstance(
-            th_on.reshape(shape), th_off.reshape(shape),
-            np.exp(p.noise_gain_sigma * z["g"]).reshape(shape),
-            lognormal_mean(p.leak_rate, p.leak_sigma, z["d"]).reshape(shape),
-            lognormal_mean(p.leak_photo, p.leak_photo_sigma, z["p"]).reshape(shape),
-            np.zeros(shape),
-        )  # fmt: skip
+        z, shape = self.z, (1, VIRTUAL_PIXELS)
+        return SensorInstance.from_normals(
+            p, *(z[k].reshape(shape) for k in ("on", "off", "g", "d", "p")), np.zeros(shape)
+        )
 
     def rates(self, p: PixelParams, rec_index: int, duration: float):
         """Per virtual pixel: expected noise ON and OFF counts and leak events over
         ``duration`` [s], and the mean ON rate [Hz]. Four (M,) arrays."""
-        s = self.sensor(p)
         lam = np.full((1, VIRTUAL_PIXELS), self.lam[rec_index])
-        r_on, r_off = noise_rates(lam, s, p)
-        e_on, e_off = expected_static_rates(lam, s, p)
-        r = r_on + r_off
-        # Renewal split: intervals end in noise (both polarities) or in a leak event.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            noise_total = np.where(r_off > 0, e_off * r / r_off, 0.0)
-            mu_on = np.where(r > 0, noise_total * r_on / r, 0.0).ravel()
-        mu_off = e_off.ravel()
-        leak = np.maximum(e_on.ravel() - mu_on, 0.0)
-        return mu_on * duration, mu_off * duration, leak * duration, e_on.ravel()
+        noise_on, noise_off, leak = static_event_split(lam, self.sensor(p), p)
+        mu_on, mu_off, leak = noise_on.ravel(), noise_off.ravel(), leak.ravel()
+        return mu_on * duration, mu_off * duration, leak * duration, mu_on + leak
 
     @staticmethod
     def tails(mu_on, mu_off, leak_events, keep):
