@@ -38,8 +38,8 @@ from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
 
 DEFAULT_WINDOW_S = 20.0
-"""Default accumulation window [s]: the accumulation experiment's contrast peaks at 1-2 s; 2 s
-is the shortest window the detection issue asks to be robust for."""
+"""Default accumulation window [s]: the thesis's window, where the accumulation experiment's
+cube contrast is near its best (10-20 s) on the measured Gen3 noise at the lab's 800 lux."""
 
 
 @dataclass

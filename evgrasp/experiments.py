@@ -87,6 +87,11 @@ def _sheet_rect(model, rect):
     return (c[0] + x0, c[1] + y0, c[0] + x1, c[1] + y1)
 
 
+def _s_s(counts: np.ndarray, mask: np.ndarray, duration: float) -> float:
+    """S_s per pixel [events / (px s)] over ``mask``, without the busiest :data:`EXCLUDE_TOP`."""
+    return static_sensitivity(counts, mask, duration, exclude_top=EXCLUDE_TOP).per_pixel
+
+
 def _counts(radiance: np.ndarray, duration: float, seed: int, preset) -> np.ndarray:
     em = EventEmulator(preset, seed=seed)
     em.reset(radiance)
@@ -171,12 +176,7 @@ def run_sensitivity(
     per_trial = []
     for k in range(trials):
         counts = _counts(radiance, duration, seed + k, preset)
-        per_trial.append(
-            [
-                static_sensitivity(counts, m, duration, exclude_top=EXCLUDE_TOP).per_pixel
-                for m in masks
-            ]
-        )
+        per_trial.append([_s_s(counts, m, duration) for m in masks])
         if k == 0:
             write_png(out / "sensitivity_frame_10s.png", _frame_png(counts))
             short = _counts(radiance, 0.3, seed + 1000, preset)
@@ -222,9 +222,7 @@ def run_color(
         values[name] = []
         for k in range(trials):
             counts = _counts(radiance, duration, seed + 10 * k + c, preset)
-            values[name].append(
-                static_sensitivity(counts, centre, duration, exclude_top=EXCLUDE_TOP).per_pixel
-            )
+            values[name].append(_s_s(counts, centre, duration))
             if k == 0:
                 frames.append(_frame_png(counts))
     write_png(out / "color_frames.png", np.hstack([cv2.resize(f, (320, 240)) for f in frames]))
@@ -257,9 +255,7 @@ def run_reflectance(
     for k in range(trials):
         counts = _counts(radiance, duration, seed + k, preset)
         for n, m in masks.items():
-            values[n].append(
-                static_sensitivity(counts, m, duration, exclude_top=EXCLUDE_TOP).per_pixel
-            )
+            values[n].append(_s_s(counts, m, duration))
         if k == 0:
             write_png(out / "reflectance_frame.png", _frame_png(counts))
     ci = {n: _ci95(v) for n, v in values.items()}

@@ -117,7 +117,11 @@ def enhance(counts: np.ndarray, mode: str = "extra", scale: float | None = None)
     """Algorithm 1: the enhanced, inverted frame handed to ``findChessboardCorners``. uint8."""
     if mode not in MODES:
         raise PerceptionError(f"mode must be one of {MODES}, got {mode!r}")
-    img = _normalise(counts)
+    return _enhance_normalised(_normalise(counts), mode, scale)
+
+
+def _enhance_normalised(img: np.ndarray, mode: str, scale: float | None) -> np.ndarray:
+    """:func:`enhance` from the normalised frame (despeckled once per detection)."""
     if mode == "fixed":
         blur, close = 7, 15
     else:
@@ -160,7 +164,7 @@ def detect_board(counts: np.ndarray, board: Board, mode: str = "extra") -> Board
     tries = [mode, "adaptive"] if mode == "extra" else [mode]
     for m in tries:
         for scale in scales:
-            enhanced = enhance(counts, m, scale)
+            enhanced = _enhance_normalised(norm, m, scale)
             ok, corners = cv2.findChessboardCorners(enhanced, board.pattern, flags=flags)
             if ok:
                 refined = refine_corners(counts, corners.reshape(-1, 2))
@@ -169,7 +173,7 @@ def detect_board(counts: np.ndarray, board: Board, mode: str = "extra") -> Board
         # Extra step: OpenCV's sector-based detector on the enhanced frame, which tolerates
         # strong rotation and perspective better than the quad-based one.
         for scale in scales[:3]:
-            enhanced = enhance(counts, mode, scale)
+            enhanced = _enhance_normalised(norm, mode, scale)
             sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
             ok, corners = cv2.findChessboardCornersSB(enhanced, board.pattern, flags=sb_flags)
             if ok:
