@@ -17,7 +17,6 @@ import cv2
 import mujoco
 import numpy as np
 
-from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field
 from evgrasp.envs.calibration_scenes import (
     board_radiance_levels,
     intrinsic_scene,
@@ -25,6 +24,7 @@ from evgrasp.envs.calibration_scenes import (
     sample_board_pose,
 )
 from evgrasp.envs.rendering import SceneRenderer
+from evgrasp.jobs.calibration import SUPERSAMPLE, simulate_flat_field
 from evgrasp.perception.board_detection import Board, detect_board
 from evgrasp.perception.corner_model import fit_corners
 from evgrasp.perception.events import EventEmulator

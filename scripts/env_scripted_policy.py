@@ -46,7 +46,7 @@ def main() -> None:
             bar.update(1)
     env.close()
     if args.video:
-        from evgrasp.demo import write_video
+        from evgrasp.jobs.demo import write_video
 
         write_video(args.video, frames)
     n_ok = sum(r["success"] for r in results)

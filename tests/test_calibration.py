@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_cli import run_cli
 
-from evgrasp.calibration_job import (
+from evgrasp.jobs.calibration import (
     calibrate_frames,
     frames_from_recordings,
     simulate_intrinsic_captures,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_cli import run_cli
 
-from evgrasp.detect_job import run_sim
+from evgrasp.jobs.detect import run_sim
 from evgrasp.perception.cube_detection import detect_cube
 
 

@@ -19,7 +19,7 @@ from evgrasp.datasets import open as open_dataset
 from evgrasp.datasets.generate import generate, repair
 from evgrasp.datasets.sample import SampleConfig
 from evgrasp.datasets.shards import DatasetSpec, shard_name
-from evgrasp.evaluate import evaluate, wilson_interval
+from evgrasp.jobs.evaluate import evaluate, wilson_interval
 
 SPEC = DatasetSpec(samples=4, shard_size=2, sample=SampleConfig(seed=7, duration=0.2))
 

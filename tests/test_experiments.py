@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_cli import run_cli
 
-from evgrasp.experiments import fit_thesis_curve, spearman, thesis_curve
+from evgrasp.jobs.experiments import fit_thesis_curve, spearman, thesis_curve
 
 
 @pytest.fixture(scope="module")

@@ -55,7 +55,7 @@ def test_print_values_are_srgb_between_ink_and_paper() -> None:
 
 def test_emulate_srgb_ramp_at_300_lux(tmp_path) -> None:
     """Acceptance: a 25..235 sRGB gray ramp at 300 lux, Spearman <= -0.9, dark/bright >= 5x."""
-    from evgrasp.experiments import spearman
+    from evgrasp.jobs.experiments import spearman
 
     levels = np.linspace(25, 235, 12).round().astype(np.uint8)
     img = np.repeat(np.repeat(levels[None, :], 480, 0), 640 // 12 + 1, 1)[:, :640]

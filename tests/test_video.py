@@ -13,7 +13,7 @@ from evgrasp.envs.video import CAPTION_H, FPS, PANEL
 
 
 def _demo_video(tmp_path, episodes: int):
-    from evgrasp.demo import cmd_demo
+    from evgrasp.jobs.demo import cmd_demo
 
     path = tmp_path / "demo.mp4"
     args = argparse.Namespace(

@@ -20,7 +20,7 @@ def register(sub) -> None:
     p.add_argument(
         "--flat-seconds",
         type=float,
-        default=120.0,  # evgrasp.calibration_job.FLAT_SECONDS
+        default=120.0,  # evgrasp.jobs.calibration.FLAT_SECONDS
         help="--sim: accumulation of each flat-field capture [s]",
     )
     p.add_argument("--no-flat", action="store_true", help="--sim: calibrate without a flat field")
@@ -40,6 +40,6 @@ def register(sub) -> None:
 
 
 def run(args):
-    from evgrasp.calibrate_command import cmd_calibrate
+    from evgrasp.jobs.calibrate import cmd_calibrate
 
     return cmd_calibrate(args)

@@ -20,6 +20,6 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace):
-    from evgrasp.demo import cmd_demo
+    from evgrasp.jobs.demo import cmd_demo
 
     return cmd_demo(args)

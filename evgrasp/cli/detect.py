@@ -26,6 +26,6 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace):
-    from evgrasp.detect_job import cmd_detect
+    from evgrasp.jobs.detect import cmd_detect
 
     return cmd_detect(args)

@@ -19,7 +19,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from evgrasp.evaluate import evaluate
+    from evgrasp.jobs.evaluate import evaluate
 
     out = evaluate(
         args.episodes,

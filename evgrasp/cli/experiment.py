@@ -17,6 +17,6 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace):
-    from evgrasp.experiments import cmd_experiment
+    from evgrasp.jobs.experiments import cmd_experiment
 
     return cmd_experiment(args)

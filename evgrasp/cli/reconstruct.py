@@ -33,6 +33,6 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from evgrasp.reconstruct_job import cmd_reconstruct
+    from evgrasp.jobs.reconstruct import cmd_reconstruct
 
     return cmd_reconstruct(args)

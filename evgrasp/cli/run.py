@@ -1,6 +1,6 @@
 """``evgrasp run --config FILE [--execute] [--yes]``: the grasp on the configured robot.
 
-A dry run by default; exit codes in :mod:`evgrasp.run_job`.
+A dry run by default; exit codes in :mod:`evgrasp.jobs.run`.
 """
 
 from __future__ import annotations
@@ -19,6 +19,6 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from evgrasp.run_job import cmd_run
+    from evgrasp.jobs.run import cmd_run
 
     return cmd_run(args)

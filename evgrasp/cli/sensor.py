@@ -30,7 +30,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from evgrasp.core.surface import PAPER_WHITE
-    from evgrasp.sensor_job import cmd_sensor
+    from evgrasp.jobs.sensor import cmd_sensor
 
     if args.card_reflectance is None:
         args.card_reflectance = PAPER_WHITE

@@ -17,7 +17,6 @@ import mujoco
 import numpy as np
 
 from evgrasp.assets.models import compile_spec
-from evgrasp.calibration_job import SUPERSAMPLE, simulate_flat_field, truth_intrinsics
 from evgrasp.controllers.errors import ControllerError
 from evgrasp.controllers.pose_ik import solve_pose
 from evgrasp.core.errors import UsageError
@@ -26,6 +25,7 @@ from evgrasp.envs.calibration_scenes import _rotation, add_board_geom, board_rad
 from evgrasp.envs.cameras import camera_pose_world, camera_to_flange, site_pose_world
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import HOME_Q, SceneOptions, arm_qpos_indices, build_spec
+from evgrasp.jobs.calibration import SUPERSAMPLE, simulate_flat_field, truth_intrinsics
 from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import (
     CameraModel,

@@ -6,7 +6,6 @@ Each target prints one JSON object with ``--json``; ratios are measured in the s
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
@@ -133,57 +132,3 @@ def bench_emulator(args: argparse.Namespace) -> dict:
             f"bench: 60 s run {n} events in {float(el):.1f} s, peak RSS {int(rss_kb) / 1024:.0f} MB"
         )
     return out
-
-
-def _bench_io(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_io import bench_io
-
-    return bench_io(args)
-
-
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
-def _bench_env(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_env import bench_env
-
-    return bench_env(args)
-
-
-def _bench_dataset(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_dataset import bench_dataset
-
-    return bench_dataset(args)
-
-
-def _bench_reconstruct(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_reconstruct import bench_reconstruct
-
-    return bench_reconstruct(args)
-
-
-def _bench_demo(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_demo import bench_demo
-
-    return bench_demo(args)
-
-
-def _bench_sensor(args: argparse.Namespace) -> dict:
-    from evgrasp.bench_sensor import bench_sensor
-
-    return bench_sensor(args)
-
-
-TARGETS = {"emulator": bench_emulator, "io": _bench_io, "env": _bench_env,
-           "dataset": _bench_dataset, "reconstruct": _bench_reconstruct,
-           "demo": _bench_demo, "sensor": _bench_sensor}  # fmt: skip
-
-
-def cmd_bench(args: argparse.Namespace) -> dict:
-    result = TARGETS[args.target](args)
-    if not args.json:
-        print(json.dumps(result, indent=2))
-    return result

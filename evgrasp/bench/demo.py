@@ -11,7 +11,7 @@ from evgrasp.core.files import log
 
 
 def bench_demo(args: argparse.Namespace) -> dict:
-    from evgrasp.demo import cmd_demo
+    from evgrasp.jobs.demo import cmd_demo
 
     out: dict = {"episodes": args.demo_episodes}
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from evgrasp.calibration_job import (
+from evgrasp.core.files import log
+from evgrasp.jobs.calibration import (
     _expand,
     _flat_from_recordings,
     _write_view_images,
@@ -17,7 +18,6 @@ from evgrasp.calibration_job import (
     simulate_intrinsic_captures,
     truth_intrinsics,
 )
-from evgrasp.core.files import log
 from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import (
     detect_views,
@@ -38,7 +38,7 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
     preset = get_preset(getattr(args, "preset", "evk1-vga"))
     beta = preset.pixel.noise_exponent
     if args.hand_eye:
-        from evgrasp.calibration_hand_eye import run_hand_eye_sim
+        from evgrasp.jobs.hand_eye import run_hand_eye_sim
 
         if not args.sim:
             raise PerceptionError("hand-eye calibration is available with --sim")

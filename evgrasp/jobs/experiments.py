@@ -370,7 +370,7 @@ def _write_csv(path: Path, results: list[ExperimentResult]) -> None:
 def _write_report(path: Path, results: list[ExperimentResult]) -> None:
     lines = ["# evgrasp: thesis static-response experiments in simulation", "",
              "One preset for all: scene lights of scene.xml, thesis-lab illuminance, evk1-vga "
-             "sensor (see evgrasp.experiments).", ""]  # fmt: skip
+             "sensor (see evgrasp.jobs.experiments).", ""]  # fmt: skip
     for r in results:
         t = r.table
         lines += [f"## {r.name}", "", f"**Thesis:** {THESIS_CLAIMS[r.name]}", ""]

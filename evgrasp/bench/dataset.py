@@ -59,7 +59,7 @@ def bench_dataset(args: argparse.Namespace) -> dict:
         out["ray_overhead_vs_local"] = out["local_2_samples_per_s"] / out["ray_2_samples_per_s"] - 1
     out["samples_per_core_second"] = out["local_1_samples_per_s"]
     if args.episodes:
-        from evgrasp.evaluate import evaluate
+        from evgrasp.jobs.evaluate import evaluate
 
         ev = evaluate(args.episodes, 0, workers=2, quiet=True)
         out.update(
