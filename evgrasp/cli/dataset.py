@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 
 def _executor_args(p) -> None:
     p.add_argument(
@@ -13,7 +15,10 @@ def _executor_args(p) -> None:
         help="local process pool, or Ray (pip install 'evgrasp[ray]')",
     )
     p.add_argument(
-        "--workers", type=int, default=1, help="worker processes (Ray: CPUs of a local instance)"
+        "--workers",
+        type=t.count(),
+        default=1,
+        help="worker processes (Ray: CPUs of a local instance)",
     )
     p.add_argument("--ray-address", help="an existing Ray cluster (ray start --head ...)")
 
@@ -23,10 +28,12 @@ def register(sub) -> None:
     ds = p.add_subparsers(dest="dataset_command", required=True)
     q = ds.add_parser("generate", help="make the missing shards of a dataset (resumable)")
     q.add_argument("--out", required=True, help="dataset folder")
-    q.add_argument("--samples", type=int, required=True)
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--shard-size", type=int, default=16, help="samples per HDF5 shard")
-    q.add_argument("--duration", type=float, default=2.0, help="static recording per sample [s]")
+    q.add_argument("--samples", type=t.count(), required=True)
+    q.add_argument("--seed", type=t.seed, default=0)
+    q.add_argument("--shard-size", type=t.count(), default=16, help="samples per HDF5 shard")
+    q.add_argument(
+        "--duration", type=t.positive, default=2.0, help="static recording per sample [s]"
+    )
     q.add_argument("--preset", default="evk1-vga", help="event sensor preset")
     q.add_argument("--rgb", action="store_true", help="also store the event camera's RGB render")
     q.add_argument(

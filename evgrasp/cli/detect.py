@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -11,11 +13,11 @@ def register(sub) -> None:
     )
     p.add_argument("--sim", action="store_true", help="randomized simulated trials")
     p.add_argument("--recording", help="an event file of a static scene (writes an annotated PNG)")
-    p.add_argument("--trials", type=int, default=20)
-    p.add_argument("--empty-trials", type=int, default=20, help="scenes without a cube")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=t.count(), default=20)
+    p.add_argument("--empty-trials", type=t.count(0), default=20, help="scenes without a cube")
+    p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
-    p.add_argument("--accumulate", type=float,
+    p.add_argument("--accumulate", type=t.positive,
                    help="window [s] (default 20 s as the thesis; --recording: all)")  # fmt: skip
     p.add_argument("--calib", help="OpenCV calibration YAML (intrinsics) instead of ground truth")
     p.add_argument("--save-images", help="folder for annotated PNGs of every trial")

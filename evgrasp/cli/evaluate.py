@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
 from evgrasp.cli.dataset import _executor_args
 
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="the scripted grasp (with perception) over N episodes")
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    p.add_argument("--episodes", type=t.count(), default=100)
+    p.add_argument("--seed", type=t.seed, default=0)
+    p.add_argument("--accumulate", type=t.positive, default=2.0, help="static window [s]")
+    p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     _executor_args(p)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
@@ -29,6 +31,7 @@ def run(args: argparse.Namespace) -> dict:
         workers=args.workers,
         ray_address=args.ray_address,
         quiet=args.quiet,
+        preset=args.preset,
     )
     if not args.json:
         lo, hi = out["ci95"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 FORMATS = ["evt2", "evt3", "dat", "hdf5", "npz", "aedat4", "rosbag"]
 
 
@@ -12,8 +14,8 @@ def register(sub) -> None:
     ev = p.add_subparsers(dest="events_command", required=True)
 
     def common(q) -> None:
-        q.add_argument("--width", type=int, help="sensor width if the header lacks it")
-        q.add_argument("--height", type=int, help="sensor height if the header lacks it")
+        q.add_argument("--width", type=t.count(), help="sensor width if the header lacks it")
+        q.add_argument("--height", type=t.count(), help="sensor height if the header lacks it")
         q.add_argument(
             "--strict",
             action="store_true",
@@ -46,8 +48,8 @@ def register(sub) -> None:
 
     q = ev.add_parser("accumulate", help="accumulate [t0, t1) into a PNG (frame generator)")
     q.add_argument("file")
-    q.add_argument("--t0", type=int, help="start in [us] (inclusive)")
-    q.add_argument("--t1", type=int, help="end in [us] (exclusive)")
+    q.add_argument("--t0", type=t.time_us, help="start in [us] (inclusive)")
+    q.add_argument("--t1", type=t.time_us, help="end in [us] (exclusive)")
     q.add_argument("--out", required=True, help="output PNG")
     q.add_argument("--mode", choices=["binary", "counts"], default="binary")
     q.add_argument("--format", choices=FORMATS)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 
 def register(sub) -> None:
     p = sub.add_parser("reconstruct", help="reflectance image from a static event recording")
@@ -12,10 +14,13 @@ def register(sub) -> None:
     p.add_argument("--preset", default="evk1-vga")
     p.add_argument(
         "--lux",
+        type=t.positive_list,
         help="scene illuminance [lux] (recording: estimated if omitted; "
         "--sim: comma-separated, default 30,300)",
     )
-    p.add_argument("--window", help="T0:T1 in [s] after the first event (default: all)")
+    p.add_argument(
+        "--window", type=t.window, help="T0:T1 in [s] after the first event (default: all)"
+    )
     p.add_argument("--flat-dark", help="uniform dark flat-field recording of the same camera")
     p.add_argument("--flat-bright", help="uniform bright flat-field recording")
     p.add_argument(
@@ -25,8 +30,10 @@ def register(sub) -> None:
     )
     p.add_argument("--sim", action="store_true", help="evaluate on emulated pictures")
     p.add_argument("--images", help="--sim: folder of PNG pictures (sRGB prints)")
-    p.add_argument("--durations", default="0.5,2,10,40", help="--sim: windows [s]")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--durations", type=t.positive_list, default="0.5,2,10,40", help="--sim: windows [s]"
+    )
+    p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 
 def register(sub) -> None:
     p = sub.add_parser("render", help="render the scene from both cameras and write PNGs")
     p.add_argument("--out", default="evgrasp_render", help="output folder")
     p.add_argument("--mount", choices=["wrist", "overhead"], default="wrist")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import types as t
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -15,14 +17,14 @@ def register(sub) -> None:
     p.add_argument("--dark", help="fit: a lens-capped recording of the same camera")
     p.add_argument("--sensor-lux", action="store_true",
                    help="LUX is at the sensor plane, not on the card")  # fmt: skip
-    p.add_argument("--card-reflectance", type=float, default=None,
+    p.add_argument("--card-reflectance", type=t.positive, default=None,
                    help="reflectance of the white card (default: white paper, 0.85)")  # fmt: skip
     p.add_argument("--base-preset", default="evk1-vga",
                    help="fit: preset giving the optics and the held parameters")  # fmt: skip
     p.add_argument("--preset", help="check: the preset (.toml or a built-in name)")
     p.add_argument("--out", help="fit: the preset file to write (.toml)")
     p.add_argument("--report", help="fit: PNG report (default: beside --out)")
-    p.add_argument("--seed", type=int, default=0, help="check: seed of the prediction")
+    p.add_argument("--seed", type=t.seed, default=0, help="check: seed of the prediction")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)

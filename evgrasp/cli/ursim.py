@@ -7,6 +7,7 @@ import argparse
 import signal
 import threading
 
+from evgrasp.cli import types as t
 from evgrasp.core.files import log
 
 
@@ -14,11 +15,18 @@ def send_dashboard_line(host: str, line: str, timeout_s: float = 5.0) -> str:
     """Send one line to a running emulator's (or robot's) dashboard; return the answer."""
     import socket
 
-    with socket.create_connection((host, 29999), timeout=timeout_s) as sock:
-        f = sock.makefile("rwb", buffering=0)
-        f.readline()  # banner
-        f.write(line.encode() + b"\n")
-        return f.readline().decode(errors="replace").strip()
+    try:
+        with socket.create_connection((host, 29999), timeout=timeout_s) as sock:
+            f = sock.makefile("rwb", buffering=0)
+            f.readline()  # banner
+            f.write(line.encode() + b"\n")
+            return f.readline().decode(errors="replace").strip()
+    except OSError as exc:
+        # The socket's own message names neither the host nor the port.
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise OSError(
+            f"no dashboard at {host}:29999 ({reason}): is `evgrasp ursim` running?"
+        ) from None
 
 
 def run(args: argparse.Namespace) -> int | None:
@@ -45,19 +53,12 @@ def run(args: argparse.Namespace) -> int | None:
         log("ursim stopped")
 
 
-def _seed(text: str) -> int:
-    value = int(text)
-    if not 0 <= value < 2**32:
-        raise argparse.ArgumentTypeError(f"seed must be in 0..2**32-1, got {value}")
-    return value
-
-
 def register(sub) -> None:
     p = sub.add_parser(
         "ursim", help="loopback UR5e controller emulator for ur_rtde (rehearse a deployment)"
     )
     p.add_argument("--host", default="127.0.0.2", help="loopback address to bind (127.x.x.x)")
-    p.add_argument("--seed", type=_seed, default=0, help="scene seed (match the run config)")
+    p.add_argument("--seed", type=t.seed, default=0, help="scene seed (match the run config)")
     p.add_argument(
         "--send",
         metavar="LINE",

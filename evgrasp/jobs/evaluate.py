@@ -33,16 +33,19 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return lo, hi
 
 
-def run_chunk(seeds: list[int], window: float) -> list[dict]:
-    """Episodes of ``seeds`` in one process (one world, one IK controller)."""
+def run_chunk(seeds: list[int], window: float, preset: str = "evk1-vga") -> list[dict]:
+    """Episodes of ``seeds`` in one process (one world, one IK controller); ``preset``: the
+    sensor preset's name or .toml path (resolved here: a worker gets the text)."""
     from evgrasp.controllers.ik_controller import IKController
     from evgrasp.envs.episode import World, run_episode
+    from evgrasp.perception.events import get_preset
 
+    sensor = get_preset(preset)
     ik, world = IKController(), World()
     try:
         out = []
         for s in seeds:
-            r = run_episode(s, False, window, ik, world=world)
+            r = run_episode(s, False, window, ik, world=world, preset=sensor)
             out.append(
                 {
                     k: r[k]
@@ -71,12 +74,19 @@ def evaluate(
     workers: int = 1,
     ray_address: str | None = None,
     quiet: bool = False,
+    preset: str = "evk1-vga",
 ) -> dict:
     """Success statistics of ``episodes`` episodes from ``seed`` (see the module docstring)."""
     if episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {episodes}")
+    from evgrasp.perception.events import get_preset
+
+    get_preset(preset)  # an unknown preset is refused before any worker starts
     seeds = list(range(seed, seed + episodes))
-    chunks = [(seeds[i : i + CHUNK], window) for i in range(0, episodes, CHUNK)]
+    chunks = [(seeds[i : i + CHUNK], window, preset) for i in range(0, episodes, CHUNK)]
+    same = (f" --accumulate {window:g}" if window != 2.0 else "") + (
+        f" --preset {preset}" if preset != "evk1-vga" else ""
+    )
     results: list[dict] = []
     t0 = time.perf_counter()
     with Progress(episodes, "evaluate", "episodes", enabled=not quiet) as bar:
@@ -109,7 +119,7 @@ def evaluate(
                 "seed": r["seed"],
                 "phase": r["phase"],
                 "reason": r["reason"],
-                "replay": f"evgrasp demo --seed {r['seed']} --episodes 1",
+                "replay": f"evgrasp demo --seed {r['seed']} --episodes 1{same}",
             }
             for r in failures
         ],
@@ -120,4 +130,5 @@ def evaluate(
         "executor": executor,
         "workers": workers,
         "window_s": window,
+        "preset": preset,
     }
