@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from evgrasp.core.surface import PAPER_WHITE
 from evgrasp.perception.errors import PerceptionError
 from evgrasp.perception.events import EventEmulator, get_preset
 from evgrasp.perception.events.types import make_events
@@ -79,8 +80,9 @@ def test_flat_field_helps_and_lux_is_estimated(card) -> None:
     # `evgrasp reconstruct --sim`); a flat field that did nothing would give +0.
     assert flat["psnr_db"] > plain["psnr_db"] + 0.15
     est = reconstruct_counts(counts, 10.0, VGA)
-    assert est.lux_estimated and 30.0 / 1.6 < est.lux < 30.0 * 1.6  # the card's white is 0.95
-    assert abs(np.quantile(est.reflectance, 0.995) - 1.0) < 0.05
+    # The card's brightest is 0.88, taken as paper white (0.85): about 30 * 0.88 / 0.85 lux.
+    assert est.lux_estimated and est.light.found and 30.0 / 1.35 < est.lux < 30.0 * 1.35
+    assert abs(np.quantile(est.reflectance, 0.995) - PAPER_WHITE) < 0.08
 
 
 def test_hd_sensor_non_monotone_curve_keeps_dark_below_bright() -> None:

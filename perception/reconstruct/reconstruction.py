@@ -21,10 +21,9 @@ from evgrasp.perception.reconstruct.estimator import (
     tv_weight,
 )
 from evgrasp.perception.reconstruct.forward import RHO_RANGE, rate_table
+from evgrasp.perception.reconstruct.light import LightEstimate, estimate_light
 from evgrasp.perception.reconstruct.motion import MotionReport, detect_motion
 
-WHITE_QUANTILE = 0.995
-"""With unknown illuminance, this quantile of the image is taken to be paper white."""
 MIN_DURATION_S = 0.05
 
 
@@ -37,12 +36,15 @@ class Reconstruction:
         sigma: Its standard deviation (of the pilot's adaptive pooling), shape (H, W).
         scale_px: Pooling scale the pilot chose per pixel [px], shape (H, W).
         lux: Scene illuminance used [lux].
-        lux_estimated: ``lux`` was estimated (the brightest 0.5 % taken as white).
+        lux_estimated: ``lux`` was estimated (:mod:`.light`: the brightest uniform area taken
+            as paper white); ``light`` says how sure.
         duration_s: Window length [s].
         hot_pixels: Pixels treated as outliers.
         dark_branch_pixels: Pixels put on the dark branch of a non-monotone rate curve.
         motion: Motion / flicker found in the events (None for counts).
         warnings: One-line warnings (motion, flicker, counts outside the model's range).
+        events: Events in the window (ON + OFF counts).
+        light: The illuminance estimate when ``lux`` was not given (else None).
     """
 
     reflectance: np.ndarray
@@ -55,6 +57,8 @@ class Reconstruction:
     dark_branch_pixels: int
     motion: MotionReport | None = None
     warnings: list[str] = field(default_factory=list)
+    events: int = 0
+    light: LightEstimate | None = None
 
 
 @dataclass
@@ -104,26 +108,22 @@ def reconstruct_counts(
         raise PerceptionError(f"window of {duration:.3f} s is too short (>= {MIN_DURATION_S} s)")
     if not counts.any():
         raise PerceptionError("no events in the window: nothing to reconstruct")
-    estimated = lux is None
-    lux = preset.scene_lux if lux is None else float(lux)
-    for _ in range(3 if estimated else 1):
-        sigma = None if gain is None else gain.residual_sigma
-        table = rate_table(preset, lux, gain_sigma=sigma)
-        post = pixel_posterior(counts, duration, table, None if gain is None else gain.gain)
-        pilot, var, scale = pool(post)
-        z = total_variation(
-            post.z, np.where(post.hot, np.inf, post.var), pilot, lam=tv_weight(post)
-        )
-        rho = np.exp(z)
-        if not estimated:
-            break
-        # Reflectance and illuminance enter as a product: take the brightest as white.
-        white = float(np.quantile(rho[~post.hot], WHITE_QUANTILE))
-        lux *= white
-        if abs(np.log(white)) < 0.02:
-            break
-    rho = rho / (white if estimated else 1.0)
+    light = None
     warnings = []
+    if lux is None:
+        light = estimate_light(counts, duration, preset)
+        if light.lux is None:
+            warnings.append(f"illuminance unknown: {light.reason}; pass --lux")
+        elif not light.found:
+            warnings.append(f"illuminance uncertain: {light.reason}; pass --lux")
+        lux = light.lux if light.lux is not None else preset.scene_lux
+    lux = float(lux)
+    sigma = None if gain is None else gain.residual_sigma
+    table = rate_table(preset, lux, gain_sigma=sigma)
+    post = pixel_posterior(counts, duration, table, None if gain is None else gain.gain)
+    pilot, var, scale = pool(post)
+    z = total_variation(post.z, np.where(post.hot, np.inf, post.var), pilot, lam=tv_weight(post))
+    rho = np.exp(z)
     edge = np.mean((rho <= RHO_RANGE[0] * 1.05) | (rho >= RHO_RANGE[1] * 0.95))
     if edge > 0.01:
         warnings.append(
@@ -135,12 +135,14 @@ def reconstruct_counts(
         (rho * np.sqrt(var)).astype(np.float32),
         scale,
         lux,
-        estimated,
+        light is not None,
         duration,
         int(post.hot.sum()),
         int(post.dark.sum()),
         None,
         warnings,
+        int(counts.sum()),
+        light,
     )
 
 
