@@ -41,3 +41,16 @@ _choose_gl_backend()
 from evgrasp.envs.registration import register_envs  # noqa: E402  (after the GL choice)
 
 register_envs()
+
+_LAZY_SUBPACKAGES = frozenset({"datasets", "config", "bench", "jobs", "cli", "core"})
+"""App-layer subpackages reachable as ``evgrasp.NAME`` after ``import evgrasp`` (imported on
+first use, so that ``import evgrasp`` itself stays light)."""
+
+
+def __getattr__(name: str):
+    """``evgrasp.datasets.open(...)`` after a plain ``import evgrasp`` (PEP 562)."""
+    if name in _LAZY_SUBPACKAGES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -18,6 +18,7 @@ from evgrasp.jobs.calibration import (
     simulate_intrinsic_captures,
     truth_intrinsics,
 )
+from evgrasp.jobs.outputs import refuse_overwrite
 from evgrasp.perception.board_detection import Board
 from evgrasp.perception.calibration import (
     detect_views,
@@ -34,6 +35,10 @@ from evgrasp.perception.events import get_preset
 
 def cmd_calibrate(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
+    if args.out:
+        ros_out = Path(args.out).with_name(Path(args.out).stem + "_camera_info.yaml")
+        inputs = [*(args.recordings or []), args.flat_dark, args.flat_bright]
+        refuse_overwrite([args.out, ros_out], inputs)
     board = Board((args.squares_x, args.squares_y), args.square_size)
     preset = get_preset(getattr(args, "preset", "evk1-vga"))
     beta = preset.pixel.noise_exponent
@@ -109,5 +114,6 @@ def cmd_calibrate(args: argparse.Namespace) -> dict:
         if "translation_error_mm" in result:
             print(f"hand-eye error {result['translation_error_mm']:.2f} mm, "
                   f"{result['rotation_error_deg']:.3f} deg")  # fmt: skip
-    log(f"calibrate: {result['wall_s']:.1f} s")
+    if not args.quiet:
+        log(f"calibrate: {result['wall_s']:.1f} s")
     return result

@@ -24,6 +24,10 @@ from evgrasp.envs.video import EpisodeVideo
 def cmd_demo(args: argparse.Namespace) -> dict:
     if args.episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
+    if not args.accumulate > 0:
+        raise UsageError(f"--accumulate must be positive, got {args.accumulate}")
+    if args.video and not str(args.video).lower().endswith(".mp4"):
+        raise UsageError(f"--video must be an .mp4 file (MP4 is written), got {args.video!r}")
     from evgrasp.perception.events import get_preset
 
     preset = get_preset(getattr(args, "preset", "evk1-vga"))
@@ -71,5 +75,6 @@ def cmd_demo(args: argparse.Namespace) -> dict:
               f"sim {out['sim_seconds']:.0f} s in {out['wall_seconds']:.0f} s wall")  # fmt: skip
         for f in out["failures"]:
             print(f"  seed {f['seed']}: {f['phase']}: {f['reason']}")
-    log(f"demo: {out['sim_seconds'] / max(out['wall_seconds'], 1e-9):.1f}x real time")
+    if not args.quiet:
+        log(f"demo: {out['sim_seconds'] / max(out['wall_seconds'], 1e-9):.1f}x real time")
     return out

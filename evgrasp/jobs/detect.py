@@ -32,6 +32,7 @@ from evgrasp.envs.scene import (
     cube_yaw,
 )
 from evgrasp.envs.world import SimScene
+from evgrasp.jobs.outputs import refuse_overwrite
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
 from evgrasp.perception.detection_image import annotate
@@ -176,13 +177,19 @@ def cmd_detect(args: argparse.Namespace) -> dict:
     if args.calib and not Path(args.calib).is_file():
         raise UsageError(f"calibration file {args.calib!r} does not exist")
     if args.recording:
-        result = run_recording(args.recording, args.calib, args.out or "detection.png",
-                               args.accumulate)  # fmt: skip
+        png = args.out or "detection.png"
+        if Path(png).suffix.lower() != ".png":
+            raise UsageError(f"--out must be a .png file (a PNG is written), got {png!r}")
+        refuse_overwrite([png], [args.recording, args.calib])
+        result = run_recording(args.recording, args.calib, png, args.accumulate)
         if not args.json:
             print("found" if result["found"] else f"not found: {result['reason']}")
         return result
     if not args.sim:
         raise UsageError("give --sim or --recording FILE")
+    if args.trials < 1 or args.empty_trials < 0:
+        raise UsageError(f"--trials must be >= 1 and --empty-trials >= 0, got {args.trials}, "
+                         f"{args.empty_trials}")  # fmt: skip
     save = Path(args.save_images) if args.save_images else None
     if save is not None:
         save.mkdir(parents=True, exist_ok=True)
@@ -196,5 +203,6 @@ def cmd_detect(args: argparse.Namespace) -> dict:
         print(f"detected {result['detected']}/{result['trials']}; position error median "
               f"{pe['median']} mm, p95 {pe['p95']}; yaw median {ye['median']} deg; false "
               f"positives {result['false_positives']}/{result['empty_trials']}")  # fmt: skip
-    log(f"detect: {np.mean([result['seconds_per_detection']['median'] or 0]):.2f} s/detection")
+    if not args.quiet:
+        log(f"detect: {result['seconds_per_detection']['median'] or 0:.2f} s/detection")
     return result

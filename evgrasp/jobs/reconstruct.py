@@ -27,19 +27,46 @@ import numpy as np
 from evgrasp.core.errors import UsageError
 from evgrasp.core.files import atomic_path, log, write_png
 from evgrasp.core.progress import Progress
+from evgrasp.jobs.outputs import refuse_overwrite, same_file
 
 METHODS = ("estimator", "estimator_flat", "accumulation", "curve_inversion")
 """The methods ``--sim`` scores (see the module docstring)."""
 
 
-def _floats(text: str, name: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UsageError(f"{name} must be comma-separated numbers, got {text!r}") from None
+def _floats(value, name: str) -> list[float]:
+    """Positive numbers from a list (the parser's) or comma-separated text (a caller's)."""
+    if isinstance(value, str):
+        try:
+            value = [float(v) for v in value.split(",") if v.strip()]
+        except ValueError:
+            raise UsageError(f"{name} must be comma-separated numbers, got {value!r}") from None
+    values = [float(v) for v in value]
     if not values or any(not np.isfinite(v) or v <= 0 for v in values):
-        raise UsageError(f"{name} must be positive numbers, got {text!r}")
+        raise UsageError(f"{name} must be positive numbers, got {value!r}")
     return values
+
+
+def _window(value) -> tuple[float, float] | None:
+    """``--window``: (T0, T1) [s] from the parser, or ``T0:T1`` text from a caller."""
+    if not value:
+        return None
+    if isinstance(value, str):
+        try:
+            value = tuple(float(v) for v in value.split(":"))
+        except ValueError:
+            raise UsageError(f"--window must be T0:T1 in seconds, got {value!r}") from None
+    if len(value) != 2 or not 0 <= value[0] < value[1]:
+        raise UsageError(f"--window needs 0 <= T0 < T1, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def sidecar_path(out: Path, inputs: list[str]) -> Path:
+    """Where the float image goes: ``OUT.npz`` beside the PNG, unless that is one of the
+    inputs (``reconstruct rec.npz --out rec.png``), then ``OUT.reconstruction.npz``."""
+    npz = out.with_suffix(".npz")
+    if any(same_file(npz, i) for i in inputs):
+        npz = out.with_suffix(".reconstruction.npz")
+    return npz
 
 
 def encode_png(path: Path, rho: np.ndarray, linear: bool) -> None:
@@ -77,6 +104,8 @@ def cmd_reconstruct(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise UsageError(f"--out must end in .png, got {args.out!r}")
+    if args.lux is not None and len(_floats(args.lux, "--lux")) != 1:
+        raise UsageError(f"--lux takes one illuminance for a recording, got {args.lux!r}")
     return run_file(args, preset, out)
 
 
@@ -84,7 +113,11 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
     from evgrasp.perception.events.io import read_events
     from evgrasp.perception.reconstruct.reconstruction import flat_field_gain, reconstruct
 
-    lux = None if args.lux is None else _floats(str(args.lux), "--lux")[0]
+    lux = None if args.lux is None else _floats(args.lux, "--lux")[0]
+    inputs = [f for f in (args.recording, args.flat_dark, args.flat_bright) if f]
+    npz = sidecar_path(out, inputs)
+    refuse_overwrite([out, npz], inputs)
+    span = _window(args.window)
     t0 = time.perf_counter()
     events, info = read_events(args.recording, width=preset.width, height=preset.height)
     if not info.geometry_inferred and (info.width, info.height) != (preset.width, preset.height):
@@ -93,13 +126,8 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
             f"{preset.name!r} is {preset.width}x{preset.height} (--preset)"
         )
     window = None
-    if args.window:
-        try:
-            a, b = (float(v) for v in args.window.split(":"))
-        except ValueError:
-            raise UsageError(f"--window must be T0:T1 in seconds, got {args.window!r}") from None
-        if not 0 <= a < b:
-            raise UsageError(f"--window needs 0 <= T0 < T1, got {args.window!r}")
+    if span is not None:
+        a, b = span
         first = int(events["t"][0]) if len(events) else 0
         window = (first + int(a * 1e6), first + int(b * 1e6))
     gain = None
@@ -108,7 +136,8 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
         gain = flat_field_gain(flats)
     rec = reconstruct(events, preset, lux=lux, window=window, gain=gain)
     encode_png(out, rec.reflectance, args.linear)
-    npz = out.with_suffix(".npz")
+    if npz != out.with_suffix(".npz"):
+        log(f"reconstruct: {out.with_suffix('.npz')} is the input: float image in {npz}")
     with atomic_path(npz, ".npz") as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f,
@@ -127,8 +156,11 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
         "preset": preset.name,
         "lux": rec.lux,
         "lux_estimated": rec.lux_estimated,
+        # Without --lux: what the estimate rests on and how sure it is (found, bounds, reason).
+        "light": rec.light.as_dict() if rec.light is not None else None,
         "duration_s": rec.duration_s,
-        "events": len(events),
+        "events": rec.events,
+        "events_in_file": len(events),
         "hot_pixels": rec.hot_pixels,
         "dark_branch_pixels": rec.dark_branch_pixels,
         "flat_field": gain is not None,
@@ -139,7 +171,12 @@ def run_file(args: argparse.Namespace, preset, out: Path) -> dict:
         "wall_s": time.perf_counter() - t0,
     }
     if not args.json:
-        est = " (estimated: brightest 0.5 % taken as white)" if rec.lux_estimated else ""
+        est = ""
+        if rec.light is not None and rec.light.found:
+            lo, hi = rec.light.lux_low, rec.light.lux_high
+            est = f" (estimated, {lo:.0f}..{hi:.0f}: {rec.light.reason})"
+        elif rec.light is not None:
+            est = f" (a guess: {rec.light.reason}; pass --lux)"
         print(f"{out} ({rec.duration_s:.2f} s of events, {rec.lux:.0f} lux{est})")
     return result
 
@@ -156,8 +193,11 @@ def run_sim(args: argparse.Namespace, preset) -> dict:
     images = sorted(Path(args.images).glob("*.png"))
     if not images:
         raise UsageError(f"{args.images}: no PNG images")
+    if args.out and same_file(args.out, args.images):
+        # Its grids would join the pictures (and be read as pictures by the next run).
+        raise UsageError(f"--out {args.out} is the --images folder: give another folder")
     durations = _floats(args.durations, "--durations")
-    luxes = _floats(str(args.lux or "30,300"), "--lux")
+    luxes = _floats(args.lux or "30,300", "--lux")
     out_dir = Path(args.out) if args.out else None
     rows = []
     with Progress(len(images) * len(luxes), "reconstruct", enabled=not args.quiet) as bar:

@@ -23,6 +23,7 @@ import argparse
 import enum
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -179,7 +180,8 @@ def run_configured(cfg: RunConfig, execute: bool, video: str | None = None) -> d
         reason=result.reason,
         attempts=result.attempts,
         aborted=result.aborted,
-        moved=result.moved,
+        # Whether the arm moved: a dry run never moves it (its plan did, in `planned_motions`).
+        moved=bool(result.moved and execute),
         wall_seconds=time.perf_counter() - t0,
     )
     if getattr(robot, "dashboard_reply", None) is not None:
@@ -190,6 +192,7 @@ def run_configured(cfg: RunConfig, execute: bool, video: str | None = None) -> d
         out["cube_lift_m"] = twin.cube_lift()
         if out["success"] and out["cube_lift_m"] < 0.1:
             out.update(success=False, reason=f"cube lifted only {out['cube_lift_m']:.3f} m")
+    # A dry run's planned grasp that failed after planning motions is `failed`, as it would be.
     code = run_exit(out["success"], result.aborted, result.moved)
     out.update(outcome=code.name.lower(), exit_code=int(code))
     return out
@@ -218,6 +221,8 @@ def cmd_run(args: argparse.Namespace) -> dict:
     video = getattr(args, "video", None)
     if video and not str(video).lower().endswith(".mp4"):
         raise ConfigError(f"--video must be an .mp4 file, got {video!r}")
+    if video and Path(video).resolve() == Path(args.config).resolve():
+        raise ConfigError(f"--video {video} would overwrite the input {args.config}")
     execute = bool(args.execute)
     if execute:
         _confirm(cfg, args.yes)

@@ -150,6 +150,22 @@ def cmd_events_info(args: argparse.Namespace) -> dict:
     return result
 
 
+def _output_format(path: str) -> str | None:
+    """The format an output name implies (``.raw`` is EVT 2.0), or None."""
+    from evgrasp.perception.events.io import _format_from_path
+
+    p = Path(path)
+    return _format_from_path(p) or ("evt2" if p.suffix.lower() == ".raw" else None)
+
+
+def _refuse_same_file(output: str, source: str) -> None:
+    """An output never replaces its input: one line naming both."""
+    o, i = Path(output), Path(source)
+    same = o.samefile(i) if o.exists() and i.exists() else o.resolve() == i.resolve()
+    if same:
+        raise EventError(f"output {output} would overwrite the input {source}")
+
+
 def cmd_events_convert(args: argparse.Namespace) -> dict:
     from evgrasp.perception.events.io import iter_events, write_events
 
@@ -171,6 +187,11 @@ def cmd_events_convert(args: argparse.Namespace) -> dict:
             counted["n"] += len(ev)
             yield ev
 
+    _refuse_same_file(args.output, args.input)
+    if args.out_format is None and _output_format(args.output) is None:
+        raise EventError(
+            f"cannot tell the output format of {args.output!r} from its name; pass --out-format"
+        )
     gen = chunks()
     first = next(gen, None)
     info = info_list[0]
@@ -203,6 +224,9 @@ def cmd_events_accumulate(args: argparse.Namespace) -> dict:
 
     if args.t1 is not None and args.t0 is not None and args.t1 <= args.t0:
         raise EventError(f"--t1 ({args.t1}) must be after --t0 ({args.t0})")
+    if Path(args.out).suffix.lower() != ".png":
+        raise EventError(f"--out must be a .png file (a PNG is written), got {args.out!r}")
+    _refuse_same_file(args.out, args.file)
     info_list: list = []
     counts = None
     n = 0

@@ -79,6 +79,10 @@ class EventFileInfo:
     """AEDAT 4: every stream of the file (:class:`.aedat4.Stream`, with packet counts)."""
 
 
+KNOWN_TYPES = ".raw, .dat, .h5/.hdf5, .npz, .aedat4, a ROS 1 .bag or a ROS 2 bag folder"
+"""What the readers take, for messages."""
+
+
 def _format_from_path(path: Path) -> str | None:
     if rosbag.is_bag(path):
         return "rosbag"
@@ -133,7 +137,7 @@ def detect_format(path: str | os.PathLike) -> str:
         return "evt3"
     if p.suffix.lower() == ".raw":
         raise EventError(f"{path}: RAW header does not say which EVT version (no '% evt' line)")
-    raise EventError(f"{path}: unknown event file type (expected .raw, .dat, .h5/.hdf5, .npz)")
+    raise EventError(f"{path}: unknown event file type (expected {KNOWN_TYPES})")
 
 
 def _geometry(header: Header, width: int | None, height: int | None) -> tuple[int, int] | None:
