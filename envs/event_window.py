@@ -28,6 +28,10 @@ def pool_factor(native: tuple[int, int], size: tuple[int, int]) -> int:
 class EventWindow:
     """ON/OFF counts over the last ``window_s`` seconds of added event chunks.
 
+    The window keeps its sums at the pooled size only; each step's events are kept as flat
+    bin indices (to be taken out again when the step leaves the window), a still step's
+    binned counts as an array.
+
     Args:
         shape: Sensor shape (H, W).
         window_s: Window length in [s].
@@ -37,16 +41,14 @@ class EventWindow:
     def __init__(self, shape: tuple[int, int], window_s: float, factor: int = 1) -> None:
         self.shape, self.window_s, self.factor = shape, float(window_s), int(factor)
         self._chunks: deque[tuple[float, np.ndarray, bool]] = deque()
-        self._sum = np.zeros(2 * shape[0] * shape[1], dtype=np.int64)
         h, w = shape[0] // self.factor, shape[1] // self.factor
-        self._binned = np.zeros((2, h, w), dtype=np.int64)
-        self._native_events = 0  # events held at native resolution (0: skip pooling them)
+        self._pooled = (h, w)
+        self._sum = np.zeros(2 * h * w, dtype=np.int64)
+        self._lut: np.ndarray | None = None  # flat channel-pixel index -> flat bin index
 
     def clear(self) -> None:
         self._chunks.clear()
         self._sum[:] = 0
-        self._binned[:] = 0
-        self._native_events = 0
 
     def add(self, events: np.ndarray, t_end: float) -> None:
         """Add the events of the step ending at ``t_end`` [s]; drop steps older than the window."""
@@ -54,13 +56,29 @@ class EventWindow:
         # Channel 0 = ON (p == 1), 1 = OFF, as EventEmulator.accumulate_static returns them.
         flat = (1 - events["p"].astype(np.int64)) * (h * w) + events["y"].astype(np.int64) * w
         flat += events["x"]
-        np.add.at(self._sum, flat, 1)
-        self._native_events += flat.size
-        self._push(t_end, flat, False)
+        self.add_flat(flat, t_end)
+
+    def add_flat(self, flat: np.ndarray, t_end: float) -> None:
+        """Add a step's events given as flat channel-pixel indices ``c * H * W + y * W + x``
+        (``c`` = 0 ON, 1 OFF: :meth:`~evgrasp.perception.events.EventEmulator.step_pixels`)."""
+        bins = self._bins(np.asarray(flat, dtype=np.int64))
+        _scatter(self._sum, bins, 1)
+        self._push(t_end, bins, False)
+
+    def _bins(self, flat: np.ndarray) -> np.ndarray:
+        if self.factor == 1:
+            return flat
+        if self._lut is None:  # one gather per event instead of integer divisions
+            h, w = self.shape
+            f, (hb, wb) = self.factor, self._pooled
+            y, x = np.divmod(np.arange(h * w), w)
+            pix = (y // f) * wb + x // f
+            self._lut = np.concatenate([pix, pix + hb * wb]).astype(np.int64)
+        return self._lut[flat]
 
     def add_binned(self, counts: np.ndarray, t_end: float) -> None:
         """Add a step's ON / OFF counts already at the pooled size, shape (2, H / f, W / f)."""
-        self._binned += counts
+        self._sum += counts.reshape(-1)
         self._push(t_end, counts, True)
 
     def _push(self, t_end: float, data: np.ndarray, binned: bool) -> None:
@@ -69,20 +87,26 @@ class EventWindow:
         while self._chunks and self._chunks[0][0] <= t_end - self.window_s + 1e-9:
             _, old, was_binned = self._chunks.popleft()
             if was_binned:
-                self._binned -= old
+                self._sum -= old.reshape(-1)
             else:
-                np.subtract.at(self._sum, old, 1)
-                self._native_events -= old.size
+                _scatter(self._sum, old, -1)
 
     def counts(self) -> np.ndarray:
         """ON and OFF counts, shape (2, H / factor, W / factor), uint16 (saturating)."""
-        h, w = self.shape
-        if self._native_events == 0:  # only binned steps in the window (a still arm)
-            c = self._binned
+        c = np.minimum(self._sum, np.iinfo(np.uint16).max).astype(np.uint16)
+        return c.reshape(2, *self._pooled)
+
+
+def _scatter(total: np.ndarray, idx: np.ndarray, sign: int) -> None:
+    """``total[idx] += sign`` for every entry of ``idx`` (repeats count): ``np.add.at`` for a
+    few events, ``np.bincount`` when there are many (one pass, no per-element dispatch)."""
+    if idx.size == 0:
+        return
+    if idx.size * 8 < total.size:
+        np.add.at(total, idx, sign)
+    else:
+        counts = np.bincount(idx, minlength=total.size)
+        if sign > 0:
+            total += counts
         else:
-            c = self._sum.reshape(2, h, w)
-            if self.factor > 1:
-                f = self.factor
-                c = c.reshape(2, h // f, f, w // f, f).sum(axis=(2, 4))
-            c = c + self._binned
-        return np.minimum(c, np.iinfo(np.uint16).max).astype(np.uint16)
+            total -= counts

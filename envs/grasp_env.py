@@ -338,7 +338,7 @@ class TransparentCubeGraspEnv(gym.Env):
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63)))
         if self.config.obs_mode == "events":
             self.emulator.reseed(int(rng.integers(2**63)))
-            self._radiance = self._renderer.radiance(self.data)
+            self._radiance = self._renderer.radiance(self.data, as_uint8=True)
             self.emulator.reset(self._radiance, t=0.0)
             self._binned_rates = None
             self._window.clear()
@@ -430,10 +430,12 @@ class TransparentCubeGraspEnv(gym.Env):
                 # the still scene at this step's start.
                 self.emulator.reset(self._radiance, t=t - self.config.control_dt)
                 self._binned_rates = None
-            self._radiance = self._renderer.radiance(self.data)
-            events = self.emulator.step(self._radiance, t)
+            self._radiance = self._renderer.radiance(self.data, as_uint8=True)
+            # Counts only: the window needs no event list (no time sort, no event array).
+            self._window.add_flat(self.emulator.step_pixels(self._radiance, t), t)
             self._render_depth()
             self._qpos_seen = self.data.qpos.copy()
+            return
         elif self._window.factor > 1:
             # Still, binned output: noise counts per bin are Poisson (superposition), leak
             # events periodic per pixel (BinnedStill); no per-pixel events needed.

@@ -89,13 +89,18 @@ class SceneRenderer:
         return r.render()
 
     def radiance(
-        self, data: mujoco.MjData, camera: str = "event_camera", supersample: int = 1
+        self,
+        data: mujoco.MjData,
+        camera: str = "event_camera",
+        supersample: int = 1,
+        as_uint8: bool = False,
     ) -> np.ndarray:
         """Linear radiance in [0, 1] seen by ``camera``. Shape (s H, s W, 3), float32.
 
         1.0 is what a white Lambertian surface facing a unit-intensity light renders.
         ``supersample`` = s renders s times the camera's resolution (same intrinsics), for the
-        emulator to integrate over each pixel's area.
+        emulator to integrate over each pixel's area. ``as_uint8``: the render itself, linear
+        with 255 = 1.0 (the emulator converts it to the same floats; a copy, 4x smaller).
         """
         if not isinstance(supersample, int) or supersample < 1:
             raise SceneError(f"supersample must be a positive integer, got {supersample!r}")
@@ -109,6 +114,8 @@ class SceneRenderer:
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflections
         img = r.render()
+        if as_uint8:
+            return img.copy()
         return img.astype(np.float32) * np.float32(1.0 / 255.0)
 
     def true_depth(

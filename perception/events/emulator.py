@@ -77,6 +77,9 @@ class EventEmulator:
             Lambertian surface (default: the preset's "thesis lab" value).
         seed: Seed of the sensor instance (mismatch) and of all noise draws.
         distortion: Apply the preset's lens distortion to input images.
+        fast: Run the signal path as compiled kernels (:mod:`.signal_kernel`); default: when
+            numba is installed (:func:`.accel.available`). ``False``: the numpy path, which
+            defines it.
     """
 
     def __init__(
@@ -86,7 +89,10 @@ class EventEmulator:
         scene_lux: float | None = None,
         seed: int = 0,
         distortion: bool = True,
+        fast: bool | None = None,
     ) -> None:
+        from evgrasp.perception.events import accel
+
         self.preset = get_preset(preset)
         self.preset.pixel.validate()
         lux = self.preset.scene_lux if scene_lux is None else scene_lux
@@ -129,6 +135,12 @@ class EventEmulator:
         self._hot_idx = np.flatnonzero(self._hot_on)
         self._theta_min = np.minimum(self._theta_on, self._theta_off)
         self._leak = self._leak_dark  # leak of the present photocurrent, set by _rates
+        self.fast = accel.available() if fast is None else bool(fast)
+        self._fast = None
+        if self.fast:
+            from evgrasp.perception.events.signal_kernel import FastSignal
+
+            self._fast = FastSignal(n, self.preset.pixel)
 
     def reseed(self, seed: int) -> None:
         """Restart the noise draws from ``seed``; the sensor instance (mismatch) is kept.
@@ -329,17 +341,45 @@ class EventEmulator:
 
         Returns the events of the interval, sorted by time.
         """
+        out = self._step(image, t_end)
+        return np.zeros(0, dtype=EVENT_DTYPE) if out is None else self._to_events(*out)
+
+    def step_pixels(self, image: np.ndarray, t_end: float) -> np.ndarray:
+        """As :meth:`step`, but each event only as its flat channel-pixel index ``c * H * W +
+        y * W + x`` (``c`` = 0 ON, 1 OFF), in no particular order: what per-pixel counts need
+        (``np.bincount``), without the time sort or an event array. Shape (N,), int64."""
+        out = self._step(image, t_end)
+        if out is None:
+            return np.zeros(0, dtype=np.int64)
+        _, idx, on = out
+        flat = np.where(on, 0, self.shape[0] * self.shape[1])
+        flat += idx
+        return flat
+
+    def _step(self, image: np.ndarray, t_end: float):
         if not math.isfinite(t_end) or t_end <= self.t:
             raise EventError(f"t_end={t_end} must be after the present time {self.t}")
         lam = self.photocurrent(image).ravel()
         if self._level is None:
             self.reset(image, t_end)
-            return np.zeros(0, dtype=EVENT_DTYPE)
-        ev = self._signal(lam, t_end)
-        return ev
+            return None
+        return self._signal_raw(lam, t_end)
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
-        """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat)."""
+        """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat): the
+        events, sorted."""
+        return self._to_events(*self._signal_raw(lam, t_end))
+
+    def _signal_raw(self, lam: np.ndarray, t_end: float):
+        """(times [s], flat pixel indices, polarities) of the signal path, unsorted."""
+        if self._fast is not None:
+            t, idx, on = self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end)
+            return t.copy(), idx.copy(), on.copy()
+        return self._signal_numpy(lam, t_end)
+
+    def _signal_numpy(self, lam: np.ndarray, t_end: float):
+        """The signal path in numpy passes over all pixels (the definition the compiled
+        kernels follow): (times [s], flat pixel indices, polarities), unsorted."""
         p = self.preset.pixel
         t_a, span = self.t, t_end - self.t
         f32 = np.float32
@@ -400,7 +440,7 @@ class EventEmulator:
         t = np.concatenate([q[0] for q in parts])
         idx = np.concatenate([q[1] for q in parts])
         on = np.concatenate([q[2] for q in parts])
-        return self._to_events(t, idx, on)
+        return t, idx, on
 
     def _noise_split(self, pix, d0, s, t_noise, pol, t_a, t_end):
         """Crossings before a noise event, the noise event (resetting diff), crossings after."""
@@ -449,11 +489,18 @@ class EventEmulator:
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(pending | (ss == 0), 0.0, (level - d0s) / ss)
         t_cross = t_s[seg] + np.clip(frac, 0.0, None)
-        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = last event; a segmented cummax.
-        big = 1e7
-        base = np.maximum(self._t_last[pix], -big / 4)[seg]
-        a = np.maximum(t_cross - j * R, base) + seg * big
-        t_ev = np.maximum.accumulate(a) - seg * big + j * R
+        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = the last event, level by level
+        # over the segments that have a level j (segments by descending k: a prefix).
+        t_ev = np.empty_like(t_cross)
+        first = np.cumsum(k) - k
+        prev = self._t_last[pix].copy()
+        order = np.argsort(-k, kind="stable")
+        neg_k = -k[order]
+        for lv in range(1, int(k.max()) + 1):
+            act = order[: np.searchsorted(neg_k, -lv, side="right")]
+            pos = first[act] + (lv - 1)
+            prev[act] = np.maximum(t_cross[pos], prev[act] + R)
+            t_ev[pos] = prev[act]
         keep = t_ev <= t_e[seg]
         n_kept = np.bincount(seg[keep], minlength=pix.size)
         d_end = d1 - np.where(up, 1.0, -1.0) * n_kept * th

@@ -1,0 +1,344 @@
+"""The emulator's signal path as two compiled per-pixel kernels (numba, the ``fast`` extra).
+
+:meth:`.emulator.EventEmulator._signal_numpy` defines the signal path in numpy passes over
+all pixels; :class:`FastSignal` computes the same per-pixel arithmetic (the same float32 /
+float64 operations in the same order) in one fused loop, and keeps the per-pixel terms that
+depend only on the photocurrent (log level, noise hazards, leak drift, photoreceptor step) for
+the pixels whose input did not change since the last frame, so that only changed pixels pay
+for the transcendental functions. The random draws (fresh noise budgets of the pixels that
+fired) stay in numpy, in the same order, so the same seed gives the same events; the only
+differences come from the libraries' ``log`` / ``expm1`` / ``pow`` rounding (last bit of a
+float32), which moves an event across a microsecond boundary or a threshold now and then
+(tests compare the two paths).
+
+Kernel 1 (:func:`_pixels_kernel`) runs over every pixel: photoreceptor step, hazards, noise
+budgets, the leak drift, and lists the pixels that can fire (threshold pending or reached,
+or a noise budget spent). Kernel 2 (:func:`_events_kernel`) runs over those only: threshold
+crossings with the refractory period, the noise events, and writes the events.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from evgrasp.perception.events.pixel import PixelParams
+
+
+def _pow32(x, e):  # pragma: no cover - compiled
+    """``x ** e`` as numpy evaluates it for a float32 array and a Python float (square /
+    sqrt / identity fast paths)."""
+    if e == 2.0:
+        return x * x
+    if e == 0.5:
+        return np.sqrt(x)
+    if e == 1.0:
+        return x
+    return x**e
+
+
+def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
+    """Indices (ascending) and photocurrents of the pixels whose input changed; returns
+    their number."""
+    m = 0
+    for i in range(lam.size):
+        if lam[i] != lam_c[i]:
+            changed[m] = i
+            values[m] = lam[i]
+            m += 1
+    return m
+
+
+def _pixels_kernel(lam, level, diff, t_last, b_on, b_off, th_on, th_off, gain, leak_dark,
+                   leak_photo, c_on, c_off, hot, th_min, lam_c, log_c, alpha_c, ron_c, roff_c,
+                   lth_c, logs, slope, cand, noisy, t_noise, pol, fire, spent, consts,
+                   mult_same, t_a, t_end, refractory):  # fmt: skip  # pragma: no cover
+    """Per-pixel update over all pixels; returns (n_cand, n_noisy, n_fire, n_spent).
+
+    ``consts`` (float32): span, 1 / span, -2 pi span, f_pr_max, lam_pr, noise corner, f_n
+    scale (2 pi f_n_max)^2 or f_n_max, bandwidth order k, 1 / k, beta - 1, lam_n^k, photo
+    leak flag, closed form flag (k = beta = 1)."""
+    f32 = np.float32
+    span, inv_span, mult = consts[0], consts[1], consts[2]
+    fpr_max, lam_pr, corner, fn_scale = consts[3], consts[4], consts[5], consts[6]
+    k_ord, inv_k, beta_m1, corner_k = consts[7], consts[8], consts[9], consts[10]
+    photo, closed = consts[11] != 0, consts[12] != 0
+    two = f32(2.0)
+    zero = f32(0.0)
+    t_recent = t_a - refractory
+    n_cand = n_noisy = n_fire = n_spent = n_changed = 0
+    for i in range(lam.size):
+        x = lam[i]
+        same = x == lam_c[i]
+        if not same:
+            ll = logs[n_changed]
+            n_changed += 1
+            leak = leak_dark[i] + leak_photo[i] * x if photo else leak_dark[i]
+            if closed:
+                d = x + corner
+                d = d * d
+                d = x / d
+                d = d * fn_scale
+            else:
+                xm = max(x, f32(1e-9))
+                if k_ord == 1.0:
+                    fn = fn_scale * xm / (xm + corner)
+                else:
+                    fn = fn_scale * xm / _pow32(_pow32(xm, k_ord) + corner_k, inv_k)
+                w = f32(2.0 * np.pi) * fn
+                d = w * w / xm
+                if beta_m1 != 0.0:
+                    d = d * _pow32(corner / xm, beta_m1)
+            lth = leak * th_on[i]
+            ron = d * c_on[i] + hot[i]
+            a = lth * two
+            a = a / (d * gain[i])
+            # drift_suppression, in float64 as pixel.drift_suppression computes it.
+            a64 = max(np.float64(a), 1e-12)
+            band = th_on[i] + th_off[i]
+            x_on = a64 * np.float64(th_on[i])
+            x_band = a64 * np.float64(band)
+            if x_band > 30.0:
+                ratio = math.exp(min(x_on - x_band, 0.0))
+            else:
+                ratio = math.expm1(x_on) / math.expm1(min(x_band, 30.0))
+            s = min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0)
+            roff = d * c_off[i]
+            roff = roff * f32(s)
+            lam_c[i] = x
+            log_c[i] = ll
+            ron_c[i] = ron
+            roff_c[i] = roff
+            lth_c[i] = lth
+        else:
+            ll, ron, roff, lth = log_c[i], ron_c[i], roff_c[i], lth_c[i]
+        if same and mult_same:
+            al = alpha_c[i]
+        else:
+            z = fpr_max * x / (x + lam_pr) * mult
+            # expm1(z) is -1 to the last bit of a float32 below z = -17.4 (tested for numpy's
+            # and libm's): skip the call for bright pixels.
+            al = f32(1.0) if z < -20.0 else -f32(math.expm1(z))
+            alpha_c[i] = al
+        dl = f32(np.float64(ll) - level[i])
+        dl = dl * al
+        sl = dl * inv_span + lth
+        level[i] = level[i] + np.float64(dl)
+        # Noise budgets, by time rescaling; blind for the refractory period after an event.
+        b1 = b_on[i] - ron * span
+        b2 = b_off[i] - roff * span
+        start = t_a
+        tl = t_last[i]
+        if tl > t_recent:
+            start = min(tl + refractory, t_end)
+            blind = f32(start - t_a)
+            b1 = b1 + ron * blind
+            b2 = b2 + roff * blind
+        b_on[i] = b1
+        b_off[i] = b2
+        d0 = diff[i]
+        if b1 <= zero or b2 <= zero:
+            on = b1 <= zero
+            if on:
+                fire[n_fire] = i
+                n_fire += 1
+                tn = t_end + np.float64(b1) / np.float64(ron)
+            else:
+                tn = t_end + np.float64(b2) / np.float64(roff)
+            if b2 <= zero:
+                spent[n_spent] = i
+                n_spent += 1
+            noisy[n_noisy] = i
+            t_noise[n_noisy] = min(max(tn, start), t_end)
+            pol[n_noisy] = on
+            n_noisy += 1
+            slope[i] = sl
+            continue
+        d1 = sl * span + d0
+        if abs(d1) >= th_min[i] or abs(d0) >= th_min[i]:
+            cand[n_cand] = i
+            n_cand += 1
+            slope[i] = sl
+        else:
+            diff[i] = d1
+    return n_cand, n_noisy, n_fire, n_spent
+
+
+def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, out_t, out_i,
+               out_on, n, cap):  # fmt: skip  # pragma: no cover - compiled
+    """Threshold crossings of ``d0 + s (t - t_s)`` in [t_s, t_e] (float64), after a last
+    event at ``prev``; writes them from slot ``n`` (while below ``cap``). Returns
+    (n, diff at t_e, last event time)."""
+    d1 = d0 + s * (t_e - t_s)
+    up = d1 >= 0
+    if up:
+        th = th_on
+        reach = max(d0, d1)
+        sign = 1.0
+    else:
+        th = th_off
+        reach = -min(d0, d1)
+        sign = -1.0
+    kf = math.floor(reach / th)
+    k = int(kf) if kf > 0 else 0
+    kept = 0
+    for j in range(1, k + 1):
+        lvl = sign * j * th
+        pending = d0 >= lvl if up else d0 <= lvl
+        frac = 0.0 if pending or s == 0 else (lvl - d0) / s
+        tc = t_s + max(frac, 0.0)
+        tev = max(tc, prev + refractory)
+        if tev > t_e:
+            break
+        if n < cap:
+            out_t[n] = tev
+            out_i[n] = pix
+            out_on[n] = up
+        n += 1
+        kept += 1
+        prev = tev
+    return n, d1 - sign * kept * th, prev
+
+
+def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_noise, pol,
+                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, out_t, out_i,
+                   out_on):  # fmt: skip  # pragma: no cover - compiled
+    """Events of the listed pixels, in the numpy path's order (threshold pixels; then the
+    noisy pixels' crossings before their noise event, the noise events, the crossings after).
+    Commits diff / last-event times only when every event fit in the buffers; returns the
+    number of events (> buffer size: nothing committed, call again with larger buffers)."""
+    cap = out_t.size
+    n = 0
+    m = n_cand + n_noisy
+    d_fin = np.empty(m, np.float64)
+    tl_fin = np.empty(m, np.float64)
+    for c in range(n_cand):
+        i = cand[c]
+        n, d_fin[c], tl_fin[c] = _crossings(
+            np.float64(diff[i]), np.float64(slope[i]), t_a, t_end, np.float64(th_on[i]),
+            np.float64(th_off[i]), t_last[i], refractory, i, out_t, out_i, out_on, n, cap,
+        )  # fmt: skip
+    for c in range(n_noisy):
+        i = noisy[c]
+        n, dm, tl = _crossings(
+            np.float64(diff[i]), np.float64(slope[i]), t_a, t_noise[c], np.float64(th_on[i]),
+            np.float64(th_off[i]), t_last[i], refractory, i, out_t, out_i, out_on, n, cap,
+        )  # fmt: skip
+        d_mid[c] = np.float32(dm)
+        tl_mid[c] = tl
+    for c in range(n_noisy):
+        # The noise event fires unless a crossing's refractory period still holds the pixel.
+        if t_noise[c] >= tl_mid[c] + refractory:
+            tl_mid[c] = t_noise[c]
+            d_mid[c] = np.float32(0.0)
+            if n < cap:
+                out_t[n] = t_noise[c]
+                out_i[n] = noisy[c]
+                out_on[n] = pol[c]
+            n += 1
+    for c in range(n_noisy):
+        i = noisy[c]
+        n, d_fin[n_cand + c], tl_fin[n_cand + c] = _crossings(
+            np.float64(d_mid[c]), np.float64(slope[i]), t_noise[c], t_end, np.float64(th_on[i]),
+            np.float64(th_off[i]), tl_mid[c], refractory, i, out_t, out_i, out_on, n, cap,
+        )  # fmt: skip
+    if n <= cap:
+        for c in range(m):
+            i = cand[c] if c < n_cand else noisy[c - n_cand]
+            diff[i] = np.float32(d_fin[c])
+            t_last[i] = tl_fin[c]
+    return n
+
+
+@functools.cache
+def _kernels():
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True)
+    pow32 = jit(_pow32)
+    cross = jit(_crossings)
+    g = {"_pow32": pow32, "_crossings": cross}
+    _pixels_kernel.__globals__.update(g)  # the kernels call the compiled helpers
+    return jit(_changed_kernel), jit(_pixels_kernel), jit(_events_kernel)
+
+
+class FastSignal:
+    """Buffers and per-pixel caches of the compiled signal path for ``n`` pixels.
+
+    Args:
+        n: Number of pixels.
+        p: Pixel parameters of the emulator.
+    """
+
+    def __init__(self, n: int, p: PixelParams) -> None:
+        f32 = np.float32
+        self.p = p
+        self.lam_c = np.full(n, np.nan, f32)  # NaN: no pixel cached
+        self.log_c, self.alpha_c = np.zeros(n, f32), np.zeros(n, f32)
+        self.ron_c, self.roff_c, self.lth_c = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
+        self.mult = f32(np.nan)
+        self.slope = np.zeros(n, f32)
+        self.cand, self.noisy = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        self.fire, self.spent = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        self.t_noise, self.pol = np.zeros(n, np.float64), np.zeros(n, np.bool_)
+        self.d_mid, self.tl_mid = np.zeros(n, f32), np.zeros(n, np.float64)
+        self.changed = np.zeros(n, np.int64)
+        self.values, self.logs = np.zeros(n, f32), np.zeros(n, f32)
+        self._grow(1 << 16)
+        closed = p.bandwidth_order == 1.0 and p.noise_exponent == 1.0
+        fn_scale = (2 * np.pi * p.noise_bandwidth_max) ** 2 if closed else p.noise_bandwidth_max
+        self._static = (p.photoreceptor_bandwidth_max, p.photoreceptor_corner, p.noise_corner,
+                        fn_scale, p.bandwidth_order, 1.0 / p.bandwidth_order,
+                        p.noise_exponent - 1.0, p.noise_corner**p.bandwidth_order)  # fmt: skip
+        self._closed = closed
+
+    def _grow(self, size: int) -> None:
+        self.out_t = np.empty(size, np.float64)
+        self.out_i = np.empty(size, np.int64)
+        self.out_on = np.empty(size, np.bool_)
+
+    def invalidate(self) -> None:
+        """Forget the cached per-pixel terms (after the emulator's state was set elsewhere)."""
+        self.lam_c[:] = np.nan
+
+    def run(self, em, lam: np.ndarray, t_end: float):
+        """One signal-path step of emulator ``em`` toward photocurrent ``lam`` (flat float32).
+
+        Returns (times [s], pixel indices, polarities), views into reused buffers (copy
+        before the next call), in the numpy path's order (unsorted)."""
+        k0, k1, k2 = _kernels()
+        p = self.p
+        t_a, span = em.t, t_end - em.t
+        mult = np.float32(-2.0 * np.pi * span)
+        consts = np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
+                           self._closed), np.float32)  # fmt: skip
+        mult_same = bool(mult == self.mult)
+        self.mult = mult
+        m = k0(lam, self.lam_c, self.changed, self.values)
+        logs = np.log(self.values[:m], out=self.logs[:m])
+        n_cand, n_noisy, n_fire, n_spent = k1(
+            lam, em._level, em._diff, em._t_last, em._budget_on, em._budget_off,
+            em._theta_on, em._theta_off, em._gain, em._leak_dark, em._leak_photo, em._c_on,
+            em._c_off, em._hot_on, em._theta_min, self.lam_c, self.log_c, self.alpha_c,
+            self.ron_c, self.roff_c, self.lth_c, logs, self.slope, self.cand, self.noisy,
+            self.t_noise, self.pol, self.fire, self.spent, consts, mult_same, t_a,
+            float(t_end), float(p.refractory),
+        )  # fmt: skip
+        # Fresh budgets for the spent ones, drawn as the numpy path draws them (ON, then OFF).
+        em._budget_on[self.fire[:n_fire]] = em.rng.standard_exponential(n_fire, dtype=np.float32)
+        em._budget_off[self.spent[:n_spent]] = em.rng.standard_exponential(
+            n_spent, dtype=np.float32
+        )
+        while True:
+            n = k2(
+                em._diff, em._t_last, self.slope, em._theta_on, em._theta_off, self.cand,
+                n_cand, self.noisy, self.t_noise, self.pol, n_noisy, self.d_mid, self.tl_mid,
+                t_a, float(t_end), float(p.refractory), self.out_t, self.out_i, self.out_on,
+            )  # fmt: skip
+            if n <= self.out_t.size:
+                break
+            self._grow(max(n, 2 * self.out_t.size))
+        em.t = float(t_end)
+        return self.out_t[:n], self.out_i[:n], self.out_on[:n]
