@@ -2,8 +2,11 @@
 
 Measured in one run: ``state`` mode (both control modes) against the raw cost of its physics
 substeps plus one IK solve on the same action sequence; ``events`` mode at 160x120 and 640x480
-with the arm moving (random actions) and still (zero actions), and the render-bound limit of a
-moving step (a bare render of the same two cameras); and sync vs async vector envs.
+with the arm moving (random actions) and still (zero actions), against the bare loop of a
+moving step (``mj_step`` x frame_skip, the event camera's RGB render and the depth camera's
+render at ``depth_size``, no shadows, as the env renders; nothing else), interleaved in blocks
+with the env's steps on the compiled and the numpy signal path, with the breakdown of a moving
+step (render, emulator, window, the rest); and sync vs async vector envs.
 """
 
 from __future__ import annotations
@@ -54,16 +57,91 @@ def _raw_steps_per_s(env, actions: np.ndarray) -> float:
     return len(actions) / (time.perf_counter() - t0)
 
 
-def _render_steps_per_s(env, n: int) -> float:
-    """The render-bound limit of a moving events step: the event camera's radiance and the
-    depth camera's depth, rendered bare (no physics, emulator or observation), per second."""
+def _bare_steps_per_s(env, n: int) -> float:
+    """The bare loop of a moving events step: ``mj_step`` x frame_skip, the event camera's RGB
+    render and the depth camera's render at ``depth_size`` (no shadows), nothing else."""
     u = env.unwrapped
-    u.reset(seed=0)
+    r, (w, h) = u._renderer, u.config.depth_size
     t0 = time.perf_counter()
     for _ in range(n):
-        u._renderer.radiance(u.data)
-        u._render_depth()
+        mujoco.mj_step(u.model, u.data, nstep=u._n_sub)
+        r.radiance(u.data, as_uint8=True)
+        r.true_depth(u.data, size=(h, w))
     return n / (time.perf_counter() - t0)
+
+
+class _StepTimer:
+    """Wall time of the parts of an events step (wrappers on one env instance)."""
+
+    PARTS = ("render", "emulator", "window")
+
+    def __init__(self, env) -> None:
+        u = env.unwrapped
+        self.total = dict.fromkeys(self.PARTS, 0.0)
+        self._wrap(u._renderer, "radiance", "render")
+        self._wrap(u, "_render_depth", "render")
+        self._wrap(u.emulator, "step_pixels", "emulator")
+        self._wrap(u._window, "add_flat", "window")
+        self._wrap(u._window, "counts", "window")
+
+    def _wrap(self, obj, name: str, part: str) -> None:
+        fn = getattr(obj, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.total[part] += time.perf_counter() - t0
+
+        setattr(obj, name, timed)
+
+    def reset(self) -> None:
+        self.total = dict.fromkeys(self.PARTS, 0.0)
+
+
+def _moving_events(env, n: int, blocks: int) -> dict:
+    """Moving steps/s on the compiled and the numpy signal path and the bare loop, in
+    ``blocks`` interleaved blocks of ``n`` steps (the machine is shared: each block of one
+    kind sits next to one of the others); best block of each, and the fast path's breakdown
+    in [ms] per step."""
+    u = env.unwrapped
+    em = u.emulator
+    fast = em._fast
+    acts = _actions(n * blocks + 1)
+    timer = _StepTimer(env)
+    runs: dict[str, list[float]] = {"fast": [], "numpy": [], "bare": []}
+    parts: list[dict] = []
+    env.reset(seed=0)
+    env.step(acts[-1])  # compiles / warms the caches
+    for b in range(blocks):
+        block = acts[b * n : (b + 1) * n]
+        for kind in ("fast", "numpy", "bare"):
+            if kind == "bare":
+                runs[kind].append(_bare_steps_per_s(env, n))
+                continue
+            if kind == "numpy" and fast is None:
+                continue
+            em._fast = fast if kind == "fast" else None
+            timer.reset()
+            t0 = time.perf_counter()
+            for a in block:
+                _, _, term, trunc, _ = env.step(a)
+                if term or trunc:
+                    env.reset()
+            wall = time.perf_counter() - t0
+            runs[kind].append(n / wall)
+            if kind == "fast":
+                ms = {k: v / n * 1e3 for k, v in timer.total.items()}
+                ms["rest"] = wall / n * 1e3 - sum(ms.values())
+                parts.append(ms)
+    em._fast = fast
+    best = max(range(blocks), key=lambda i: runs["fast"][i])
+    out = {k: max(v) for k, v in runs.items() if v}
+    out["runs"] = runs
+    out["breakdown_ms"] = parts[best]
+    out["compiled"] = fast is not None
+    return out
 
 
 def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "state") -> float:
@@ -119,15 +197,24 @@ def bench_env(args: argparse.Namespace) -> dict:
     for size in ((160, 120), (640, 480)):
         env = gym.make(ENV_ID, obs_mode="events", event_size=size)
         key = f"events_{size[0]}x{size[1]}"
-        out[f"{key}_moving_steps_per_s"] = _steps_per_s(env, _actions(args.event_steps))
+        m = _moving_events(env, args.event_steps, args.repeat)
+        out[f"{key}_moving_steps_per_s"] = m["fast"]
+        out[f"{key}_bare_loop_steps_per_s"] = m["bare"]
+        out[f"{key}_moving_vs_bare"] = m["fast"] / m["bare"]
+        if "numpy" in m:
+            out[f"{key}_moving_numpy_steps_per_s"] = m["numpy"]
+            out[f"{key}_compiled_speedup"] = m["fast"] / m["numpy"]
+        out[f"{key}_moving_runs"] = m["runs"]
+        out[f"{key}_moving_breakdown_ms"] = m["breakdown_ms"]
+        out[f"{key}_signal_path"] = "numba" if m["compiled"] else "numpy"
         still = np.zeros((args.event_steps, 7), np.float32)
         still[:, 6] = -1
         out[f"{key}_still_steps_per_s"] = _steps_per_s(env, still)
-        out[f"{key}_render_bound_steps_per_s"] = _render_steps_per_s(env, args.event_steps)
         env.close()
-        log(f"bench: {key}: moving {out[f'{key}_moving_steps_per_s']:.1f} steps/s (bare "
-            f"render {out[f'{key}_render_bound_steps_per_s']:.1f}), still "
-            f"{out[f'{key}_still_steps_per_s']:.1f}")  # fmt: skip
+        bd = ", ".join(f"{k} {v:.1f}" for k, v in m["breakdown_ms"].items())
+        log(f"bench: {key}: moving {m['fast']:.1f} steps/s = {m['fast'] / m['bare']:.2f}x the "
+            f"bare loop ({m['bare']:.1f}); numpy path {m.get('numpy', float('nan')):.1f}; "
+            f"ms/step: {bd}; still {out[f'{key}_still_steps_per_s']:.1f}")  # fmt: skip
     sync = _vector_steps_per_s("sync", 2, n // 4)
     asyn = _vector_steps_per_s("async", 2, n // 4)
     out.update(vector_sync_2_steps_per_s=sync, vector_async_2_steps_per_s=asyn,

@@ -11,10 +11,12 @@ differences come from the libraries' ``log`` / ``expm1`` / ``pow`` rounding (las
 float32), which moves an event across a microsecond boundary or a threshold now and then
 (tests compare the two paths).
 
-Kernel 1 (:func:`_pixels_kernel`) runs over every pixel: photoreceptor step, hazards, noise
-budgets, the leak drift, and lists the pixels that can fire (threshold pending or reached,
-or a noise budget spent). Kernel 2 (:func:`_events_kernel`) runs over those only: threshold
-crossings with the refractory period, the noise events, and writes the events.
+Per step: :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy takes
+their log; :func:`_rates_kernel` computes their hazards and leak drift into the caches;
+:func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise budgets, leak drift)
+and lists the pixels that can fire (threshold pending or reached, or a noise budget spent);
+:func:`_events_kernel` runs over those only: threshold crossings with the refractory period,
+the noise events, and writes the events.
 """
 
 from __future__ import annotations
@@ -51,79 +53,90 @@ def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
     return m
 
 
-def _pixels_kernel(lam, level, diff, t_last, b_on, b_off, th_on, th_off, gain, leak_dark,
-                   leak_photo, c_on, c_off, hot, th_min, lam_c, log_c, alpha_c, ron_c, roff_c,
-                   lth_c, logs, slope, cand, noisy, t_noise, pol, fire, spent, consts,
-                   mult_same, t_a, t_end, refractory):  # fmt: skip  # pragma: no cover
-    """Per-pixel update over all pixels; returns (n_cand, n_noisy, n_fire, n_spent).
+def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
+                  c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c,
+                  consts):  # fmt: skip  # pragma: no cover - compiled
+    """The photocurrent's per-pixel terms of the ``m`` changed pixels, into the caches: log
+    level (given: ``logs``), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
+    them, leak drift ``leak * theta_on``, photoreceptor step ``alpha``. Iterations are
+    independent (``prange``).
 
     ``consts`` (float32): span, 1 / span, -2 pi span, f_pr_max, lam_pr, noise corner, f_n
     scale (2 pi f_n_max)^2 or f_n_max, bandwidth order k, 1 / k, beta - 1, lam_n^k, photo
     leak flag, closed form flag (k = beta = 1)."""
     f32 = np.float32
-    span, inv_span, mult = consts[0], consts[1], consts[2]
+    mult = consts[2]
     fpr_max, lam_pr, corner, fn_scale = consts[3], consts[4], consts[5], consts[6]
     k_ord, inv_k, beta_m1, corner_k = consts[7], consts[8], consts[9], consts[10]
     photo, closed = consts[11] != 0, consts[12] != 0
-    two = f32(2.0)
-    zero = f32(0.0)
-    t_recent = t_a - refractory
-    n_cand = n_noisy = n_fire = n_spent = n_changed = 0
-    for i in range(lam.size):
+    for c in prange(m):
+        i = changed[c]
         x = lam[i]
-        same = x == lam_c[i]
-        if not same:
-            ll = logs[n_changed]
-            n_changed += 1
-            leak = leak_dark[i] + leak_photo[i] * x if photo else leak_dark[i]
-            if closed:
-                d = x + corner
-                d = d * d
-                d = x / d
-                d = d * fn_scale
-            else:
-                xm = max(x, f32(1e-9))
-                if k_ord == 1.0:
-                    fn = fn_scale * xm / (xm + corner)
-                else:
-                    fn = fn_scale * xm / _pow32(_pow32(xm, k_ord) + corner_k, inv_k)
-                w = f32(2.0 * np.pi) * fn
-                d = w * w / xm
-                if beta_m1 != 0.0:
-                    d = d * _pow32(corner / xm, beta_m1)
-            lth = leak * th_on[i]
-            ron = d * c_on[i] + hot[i]
-            a = lth * two
-            a = a / (d * gain[i])
-            # drift_suppression, in float64 as pixel.drift_suppression computes it.
-            a64 = max(np.float64(a), 1e-12)
-            band = th_on[i] + th_off[i]
-            x_on = a64 * np.float64(th_on[i])
-            x_band = a64 * np.float64(band)
-            if x_band > 30.0:
-                ratio = math.exp(min(x_on - x_band, 0.0))
-            else:
-                ratio = math.expm1(x_on) / math.expm1(min(x_band, 30.0))
-            s = min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0)
-            roff = d * c_off[i]
-            roff = roff * f32(s)
-            lam_c[i] = x
-            log_c[i] = ll
-            ron_c[i] = ron
-            roff_c[i] = roff
-            lth_c[i] = lth
+        leak = leak_dark[i] + leak_photo[i] * x if photo else leak_dark[i]
+        if closed:
+            d = x + corner
+            d = d * d
+            d = x / d
+            d = d * fn_scale
         else:
-            ll, ron, roff, lth = log_c[i], ron_c[i], roff_c[i], lth_c[i]
-        if same and mult_same:
-            al = alpha_c[i]
+            xm = max(x, f32(1e-9))
+            if k_ord == 1.0:
+                fn = fn_scale * xm / (xm + corner)
+            else:
+                fn = fn_scale * xm / _pow32(_pow32(xm, k_ord) + corner_k, inv_k)
+            w = f32(2.0 * np.pi) * fn
+            d = w * w / xm
+            if beta_m1 != 0.0:
+                d = d * _pow32(corner / xm, beta_m1)
+        lth = leak * th_on[i]
+        a = lth * f32(2.0)
+        a = a / (d * gain[i])
+        # drift_suppression, in float64 as pixel.drift_suppression computes it.
+        a64 = max(np.float64(a), 1e-12)
+        band = th_on[i] + th_off[i]
+        x_on = a64 * np.float64(th_on[i])
+        x_band = a64 * np.float64(band)
+        if x_band > 30.0:
+            ratio = math.exp(min(x_on - x_band, 0.0))
         else:
-            z = fpr_max * x / (x + lam_pr) * mult
-            # expm1(z) is -1 to the last bit of a float32 below z = -17.4 (tested for numpy's
-            # and libm's): skip the call for bright pixels.
-            al = f32(1.0) if z < -20.0 else -f32(math.expm1(z))
-            alpha_c[i] = al
-        dl = f32(np.float64(ll) - level[i])
-        dl = dl * al
+            ratio = math.expm1(x_on) / math.expm1(min(x_band, 30.0))
+        s = min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0)
+        roff = d * c_off[i]
+        lam_c[i] = x
+        log_c[i] = logs[c]
+        ron_c[i] = d * c_on[i] + hot[i]
+        roff_c[i] = roff * f32(s)
+        lth_c[i] = lth
+        alpha_c[i] = _alpha(x, fpr_max, lam_pr, mult)
+
+
+def _alpha(x, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
+    """Photoreceptor step ``-expm1(f_pr(x) * mult)`` (float32)."""
+    z = fpr_max * x / (x + lam_pr) * mult
+    # expm1(z) is -1 to the last bit of a float32 below z = -17.4 (tested for numpy's and
+    # libm's): no call for bright pixels.
+    return np.float32(1.0) if z < -20.0 else -np.float32(math.expm1(z))
+
+
+def _alpha_kernel(lam, alpha_c, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
+    """Every pixel's photoreceptor step (the frame interval changed)."""
+    for i in prange(lam.size):
+        alpha_c[i] = _alpha(lam[i], fpr_max, lam_pr, mult)
+
+
+def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
+                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a,
+                   t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
+    """Per-pixel update over all pixels from the cached terms: photoreceptor step, noise
+    budgets, leak drift; lists the pixels that can fire. Returns (n_cand, n_noisy, n_fire,
+    n_spent)."""
+    zero = np.float32(0.0)
+    t_recent = t_a - refractory
+    n_cand = n_noisy = n_fire = n_spent = 0
+    for i in range(level.size):
+        ron, roff, lth = ron_c[i], roff_c[i], lth_c[i]
+        dl = np.float32(np.float64(log_c[i]) - level[i])
+        dl = dl * alpha_c[i]
         sl = dl * inv_span + lth
         level[i] = level[i] + np.float64(dl)
         # Noise budgets, by time rescaling; blind for the refractory period after an event.
@@ -133,7 +146,7 @@ def _pixels_kernel(lam, level, diff, t_last, b_on, b_off, th_on, th_off, gain, l
         tl = t_last[i]
         if tl > t_recent:
             start = min(tl + refractory, t_end)
-            blind = f32(start - t_a)
+            blind = np.float32(start - t_a)
             b1 = b1 + ron * blind
             b2 = b2 + roff * blind
         b_on[i] = b1
@@ -252,16 +265,23 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
     return n
 
 
+prange = range  # numba.prange inside the compiled kernels
+
+
 @functools.cache
-def _kernels():
+def _kernels() -> dict:
     import numba
 
     jit = numba.njit(cache=True, nogil=True)
-    pow32 = jit(_pow32)
-    cross = jit(_crossings)
-    g = {"_pow32": pow32, "_crossings": cross}
-    _pixels_kernel.__globals__.update(g)  # the kernels call the compiled helpers
-    return jit(_changed_kernel), jit(_pixels_kernel), jit(_events_kernel)
+    # Serial: on this 2-core machine, shared, two threads measured slower (and vector-env
+    # workers already use the cores); prange leaves the door open (parallel=True).
+    par = jit
+    # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
+    globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
+                     prange=numba.prange)  # fmt: skip
+    return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
+            "alpha": par(_alpha_kernel), "pixels": jit(_pixels_kernel),
+            "events": jit(_events_kernel)}  # fmt: skip
 
 
 class FastSignal:
@@ -308,23 +328,28 @@ class FastSignal:
 
         Returns (times [s], pixel indices, polarities), views into reused buffers (copy
         before the next call), in the numpy path's order (unsorted)."""
-        k0, k1, k2 = _kernels()
+        k = _kernels()
         p = self.p
         t_a, span = em.t, t_end - em.t
         mult = np.float32(-2.0 * np.pi * span)
         consts = np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
                            self._closed), np.float32)  # fmt: skip
-        mult_same = bool(mult == self.mult)
-        self.mult = mult
-        m = k0(lam, self.lam_c, self.changed, self.values)
+        if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
+            k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
+            self.mult = mult
+        m = k["changed"](lam, self.lam_c, self.changed, self.values)
+        # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
-        n_cand, n_noisy, n_fire, n_spent = k1(
-            lam, em._level, em._diff, em._t_last, em._budget_on, em._budget_off,
-            em._theta_on, em._theta_off, em._gain, em._leak_dark, em._leak_photo, em._c_on,
-            em._c_off, em._hot_on, em._theta_min, self.lam_c, self.log_c, self.alpha_c,
-            self.ron_c, self.roff_c, self.lth_c, logs, self.slope, self.cand, self.noisy,
-            self.t_noise, self.pol, self.fire, self.spent, consts, mult_same, t_a,
-            float(t_end), float(p.refractory),
+        k["rates"](
+            self.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
+            em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
+            self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts,
+        )  # fmt: skip
+        n_cand, n_noisy, n_fire, n_spent = k["pixels"](
+            em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
+            self.log_c, self.alpha_c, self.ron_c, self.roff_c, self.lth_c, self.slope,
+            self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, consts[0],
+            consts[1], t_a, float(t_end), float(p.refractory),
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn as the numpy path draws them (ON, then OFF).
         em._budget_on[self.fire[:n_fire]] = em.rng.standard_exponential(n_fire, dtype=np.float32)
@@ -332,7 +357,7 @@ class FastSignal:
             n_spent, dtype=np.float32
         )
         while True:
-            n = k2(
+            n = k["events"](
                 em._diff, em._t_last, self.slope, em._theta_on, em._theta_off, self.cand,
                 n_cand, self.noisy, self.t_noise, self.pol, n_noisy, self.d_mid, self.tl_mid,
                 t_a, float(t_end), float(p.refractory), self.out_t, self.out_i, self.out_on,

@@ -1,0 +1,108 @@
+"""The compiled signal path (numba) against the numpy path that defines it, on moving scenes.
+
+Both paths run here (numba is in the test extra). The kernels follow the numpy path's float32 /
+float64 operations in order and take the log from numpy, so on this machine the events come out
+identical; the test holds them to that on >= 99.5 % of events and to the statistics (counts per
+polarity within 0.5 %, event times within 2 us at the quartiles), so that a platform whose libm
+rounds a transcendental differently in the last bit still passes while a real divergence fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from evgrasp.envs.event_window import EventWindow
+from evgrasp.perception.events import EventEmulator, get_preset
+
+pytest.importorskip("numba")
+
+
+def _preset(name: str, width: int, height: int):
+    p = get_preset(name)
+    return dataclasses.replace(p, camera=p.camera.resized(width, height))
+
+
+def _frames(w: int, h: int, n: int) -> list[np.ndarray]:
+    """A textured pattern sliding by a few pixels per frame over a dim-to-bright ramp
+    (bright parts fire threshold events, dim parts noise), uint8 as the env renders."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    ramp = 0.02 + 0.9 * xx / w
+    out = []
+    for k in range(n):
+        s = 0.5 + 0.45 * np.sin((xx + 2.5 * k) / 5.0) * np.cos((yy - 1.5 * k) / 7.0)
+        img = np.stack([s, 0.8 * s, 0.6 * s], -1) * ramp[..., None]
+        out.append((np.clip(img, 0, 1) * 255).astype(np.uint8))
+    return out
+
+
+def _run(preset, frames, fast: bool, pixels: bool = False) -> list[np.ndarray]:
+    em = EventEmulator(preset, seed=5, fast=fast)
+    assert em.fast is fast
+    em.reset(frames[0], 0.0)
+    step = em.step_pixels if pixels else em.step
+    # Frame intervals as an env produces them (sums of 2 ms physics steps: not exactly 0.02).
+    return [step(f, sum([0.002] * (10 * k))) for k, f in enumerate(frames[1:], 1)]
+
+
+@pytest.mark.parametrize(
+    ("name", "size"),
+    [("evk1-vga", (160, 120)), ("prophesee-hd", (160, 90))],  # noise law beta != 1; order 2
+)
+def test_compiled_signal_path_gives_the_numpy_paths_events(name, size) -> None:
+    preset = _preset(name, *size)
+    frames = _frames(*size, 9)
+    ref = np.concatenate(_run(preset, frames, fast=False))
+    got = np.concatenate(_run(preset, frames, fast=True))
+    assert len(ref) > 5000  # a moving scene: many threshold events
+    on_ref, on_got = int(ref["p"].sum()), int(got["p"].sum())
+    assert abs(on_got - on_ref) <= 0.005 * on_ref
+    assert abs((len(got) - on_got) - (len(ref) - on_ref)) <= 0.005 * (len(ref) - on_ref)
+    q = [0.25, 0.5, 0.75]
+    assert np.allclose(np.quantile(got["t"], q), np.quantile(ref["t"], q), atol=2)
+    n = min(len(ref), len(got))
+    assert np.mean(ref[:n] == got[:n]) >= 0.995
+
+
+def test_compiled_path_keeps_noise_and_refractory_statistics_in_the_dark() -> None:
+    # A dim scene that barely moves: the events are mostly noise, split by threshold
+    # crossings and held off by the refractory period.
+    preset = _preset("evk1-vga", 160, 120)
+    frames = [(f // 12).astype(np.uint8) for f in _frames(160, 120, 12)]
+    ref = np.concatenate(_run(preset, frames, fast=False))
+    got = np.concatenate(_run(preset, frames, fast=True))
+    assert len(ref) > 100
+    assert abs(len(got) - len(ref)) <= 0.005 * len(ref) + 2
+    assert abs(int(got["p"].sum()) - int(ref["p"].sum())) <= 0.005 * len(ref) + 2
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_step_pixels_counts_the_events_of_step(fast) -> None:
+    preset = _preset("evk1-vga", 160, 120)
+    frames = _frames(160, 120, 5)
+    events = _run(preset, frames, fast)
+    flats = _run(preset, frames, fast, pixels=True)
+    hw = 160 * 120
+    for ev, flat in zip(events, flats, strict=True):
+        want = (1 - ev["p"].astype(np.int64)) * hw + ev["y"].astype(np.int64) * 160 + ev["x"]
+        assert np.array_equal(np.sort(flat), np.sort(want))
+
+
+def test_event_window_pools_and_forgets() -> None:
+    rng = np.random.default_rng(0)
+    h, w, f = 12, 16, 4
+    win = EventWindow((h, w), window_s=0.05, factor=f)
+    steps = []
+    for k in range(1, 8):
+        flat = rng.integers(0, 2 * h * w, size=int(rng.integers(0, 400)))
+        win.add_flat(flat, 0.02 * k)
+        steps.append(flat)
+    kept = np.concatenate(steps[-3:])  # steps ending within (t - 0.05, t]: the last three
+    c, rest = np.divmod(kept, h * w)
+    y, x = np.divmod(rest, w)
+    want = np.zeros((2, h // f, w // f), np.int64)
+    np.add.at(want, (c, y // f, x // f), 1)
+    assert np.array_equal(win.counts(), want)
+    assert win.counts().dtype == np.uint16
