@@ -30,7 +30,12 @@ from evgrasp.controllers.interfaces import (
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """Policy parameters. Lengths in [m], speeds in [m/s], windows in [s]."""
+    """Policy parameters. Lengths in [m], speeds in [m/s], windows in [s].
+
+    ``ik_period``: servo periods per IK solve (5: 100 Hz at UR's 500 Hz servo); the joint
+    command is interpolated linearly in between. The path's targets change by at most 2.5 mm
+    per solve at full speed, well inside what the warm-started solve follows.
+    """
 
     window_s: float = 2.0
     pregrasp_height: float = 0.10
@@ -40,6 +45,7 @@ class PolicyConfig:
     slow_speed: float = 0.08
     close_command: int = 255
     verify_hold_s: float = 1.0
+    ik_period: int = 5
     workspace_min: tuple[float, float, float] = WORKSPACE_MIN
     workspace_max: tuple[float, float, float] = WORKSPACE_MAX
 
@@ -115,11 +121,15 @@ class GraspPolicy:
         self.ik.reset(q)
         T0 = self.ik.tcp_pose()
         prev = q
-        for T in cartesian_path(T0, T_goal, speed, self.c.accel, self.robot.control_period_s):
-            q_cmd = self.ik.step(T, self.robot.joint_positions())
-            self._max_step = max(self._max_step, float(np.max(np.abs(q_cmd - prev))))
-            prev = q_cmd
-            self.robot.servo_joints(q_cmd)
+        n = max(1, int(self.c.ik_period))
+        dt = n * self.robot.control_period_s
+        for T in cartesian_path(T0, T_goal, speed, self.c.accel, dt):
+            q_new = self.ik.step(T, self.robot.joint_positions(), dt=dt)
+            step = (q_new - prev) / n
+            self._max_step = max(self._max_step, float(np.max(np.abs(step))))
+            for j in range(1, n + 1):
+                self.robot.servo_joints(prev + j * step)
+            prev = q_new
             T_meas = self.robot.flange_pose() @ self._flange_tcp()
             self._track.append(float(np.linalg.norm(T_meas[:3, 3] - T[:3, 3])))
         # Let the servo settle on the last target.

@@ -100,10 +100,16 @@ class IKController:
         """TCP pose of the commanded reference (4, 4)."""
         return self.cfg.get_transform_frame_to_world("tcp", "site").as_matrix()
 
-    def step(self, T_target: np.ndarray, q_measured: np.ndarray | None = None) -> np.ndarray:
-        """One tick toward TCP pose ``T_target`` (4x4, base frame). Returns joint targets (6,)."""
+    def step(
+        self, T_target: np.ndarray, q_measured: np.ndarray | None = None, dt: float | None = None
+    ) -> np.ndarray:
+        """One tick toward TCP pose ``T_target`` (4x4, base frame). Returns joint targets (6,).
+
+        ``dt``: the tick in [s] (default ``config.dt``); a caller that solves every few servo
+        periods passes their sum (velocity limits and integration use it)."""
         import time
 
+        dt = self.config.dt if dt is None else float(dt)
         if self._q_cmd is None:
             if q_measured is None:
                 raise ControllerError("IKController.step before reset()")
@@ -116,15 +122,15 @@ class IKController:
         self.task.set_target(mink.SE3.from_matrix(np.asarray(T_target, dtype=float)))
         t0 = time.perf_counter()
         try:
-            v = mink.solve_ik(self.cfg, [self.task, self.posture], self.config.dt, "daqp",
+            v = mink.solve_ik(self.cfg, [self.task, self.posture], dt, "daqp",
                               damping=self.config.damping, limits=self.limits)  # fmt: skip
         except Exception as exc:  # QP infeasible: hold position rather than jump
             raise ControllerError(f"IK solve failed: {exc}") from exc
         self.solve_times.append(time.perf_counter() - t0)
-        self.cfg.integrate_inplace(v, self.config.dt)
+        self.cfg.integrate_inplace(v, dt)
         q = wrap_to_pi(self.cfg.q[self._qa], self._q_cmd)
         q = np.clip(q, self._lo, self._hi)
-        max_step = self.config.max_joint_speed * self.config.dt
+        max_step = self.config.max_joint_speed * dt
         q = self._q_cmd + np.clip(q - self._q_cmd, -max_step, max_step)
         self._q_cmd = q
         return q.copy()

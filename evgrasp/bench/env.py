@@ -155,6 +155,7 @@ def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "sta
     try:
         envs.reset(seed=0)
         actions = _actions(steps * n_envs).reshape(steps, n_envs, 7)
+        envs.step(actions[0])  # first step: workers load the compiled kernels
         t0 = time.perf_counter()
         for a in actions:
             envs.step(a)
@@ -238,9 +239,9 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(events_vector_sync_2_steps_per_s=sync, events_vector_async_2_steps_per_s=asyn,
                events_async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: events 2 envs sync {sync:.1f} steps/s, async {asyn:.1f} ({asyn / sync:.2f}x)")
-    sync = _vector_steps_per_s("sync", 4, n_ev, "events")
-    batched = _vector_steps_per_s("batched", 4, n_ev, "events")
-    out.update(events_vector_sync_4_steps_per_s=sync, events_vector_batched_4_steps_per_s=batched,
+    sync = _vector_steps_per_s("sync", 8, n_ev, "events")
+    batched = _vector_steps_per_s("batched", 8, n_ev, "events")
+    out.update(events_vector_sync_8_steps_per_s=sync, events_vector_batched_8_steps_per_s=batched,
                events_batched_speedup_2_workers=batched / sync)  # fmt: skip
-    log(f"bench: events 4 envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
+    log(f"bench: events 8 envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
     return out
