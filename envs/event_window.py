@@ -29,8 +29,8 @@ class EventWindow:
     """ON/OFF counts over the last ``window_s`` seconds of added event chunks.
 
     The window keeps its sums at the pooled size only; each step's events are kept as flat
-    bin indices (to be taken out again when the step leaves the window), a still step's
-    binned counts as an array.
+    bin indices (to be taken out again when the step leaves the window), or, where that is
+    smaller, as the step's counts per bin (a still step's binned counts, a fast motion).
 
     Args:
         shape: Sensor shape (H, W).
@@ -62,8 +62,15 @@ class EventWindow:
         """Add a step's events given as flat channel-pixel indices ``c * H * W + y * W + x``
         (``c`` = 0 ON, 1 OFF: :meth:`~evgrasp.perception.events.EventEmulator.step_pixels`)."""
         bins = self._bins(np.asarray(flat, dtype=np.int64))
-        _scatter(self._sum, bins, 1)
-        self._push(t_end, bins, False)
+        if bins.size * 2 > self._sum.size:
+            # Many events (a fast motion: ~10 per pixel and step): keep the step's counts,
+            # smaller than its events and taken out in one pass.
+            counts = np.bincount(bins, minlength=self._sum.size)
+            self._sum += counts
+            self._push(t_end, counts.astype(np.int32), True)
+        else:
+            _scatter(self._sum, bins, 1)
+            self._push(t_end, bins.astype(np.int32), False)
 
     def _bins(self, flat: np.ndarray) -> np.ndarray:
         if self.factor == 1:
@@ -79,7 +86,7 @@ class EventWindow:
     def add_binned(self, counts: np.ndarray, t_end: float) -> None:
         """Add a step's ON / OFF counts already at the pooled size, shape (2, H / f, W / f)."""
         self._sum += counts.reshape(-1)
-        self._push(t_end, counts, True)
+        self._push(t_end, counts.reshape(-1), True)
 
     def _push(self, t_end: float, data: np.ndarray, binned: bool) -> None:
         self._chunks.append((t_end, data, binned))
@@ -87,7 +94,7 @@ class EventWindow:
         while self._chunks and self._chunks[0][0] <= t_end - self.window_s + 1e-9:
             _, old, was_binned = self._chunks.popleft()
             if was_binned:
-                self._sum -= old.reshape(-1)
+                self._sum -= old
             else:
                 _scatter(self._sum, old, -1)
 

@@ -348,22 +348,30 @@ class EventEmulator:
         """As :meth:`step`, but each event only as its flat channel-pixel index ``c * H * W +
         y * W + x`` (``c`` = 0 ON, 1 OFF), in no particular order: what per-pixel counts need
         (``np.bincount``), without the time sort or an event array. Shape (N,), int64."""
-        out = self._step(image, t_end)
-        if out is None:
+        hw = self.shape[0] * self.shape[1]
+        lam = self._step_input(image, t_end)
+        if lam is None:
             return np.zeros(0, dtype=np.int64)
-        _, idx, on = out
-        flat = np.where(on, 0, self.shape[0] * self.shape[1])
+        if self._fast is not None:  # the kernel writes OFF events at index + H * W
+            return self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end, hw)[1].copy()
+        _, idx, on = self._signal_numpy(lam, t_end)
+        flat = np.where(on, 0, hw)
         flat += idx
         return flat
 
     def _step(self, image: np.ndarray, t_end: float):
+        lam = self._step_input(image, t_end)
+        return None if lam is None else self._signal_raw(lam, t_end)
+
+    def _step_input(self, image: np.ndarray, t_end: float) -> np.ndarray | None:
+        """The step's photocurrent (flat), or None after starting (the first frame)."""
         if not math.isfinite(t_end) or t_end <= self.t:
             raise EventError(f"t_end={t_end} must be after the present time {self.t}")
         lam = self.photocurrent(image).ravel()
         if self._level is None:
             self.reset(image, t_end)
             return None
-        return self._signal_raw(lam, t_end)
+        return lam
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
         """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat): the

@@ -179,11 +179,11 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
     return n_cand, n_noisy, n_fire, n_spent
 
 
-def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, out_t, out_i,
+def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, off, out_t, out_i,
                out_on, n, cap):  # fmt: skip  # pragma: no cover - compiled
     """Threshold crossings of ``d0 + s (t - t_s)`` in [t_s, t_e] (float64), after a last
-    event at ``prev``; writes them from slot ``n`` (while below ``cap``). Returns
-    (n, diff at t_e, last event time)."""
+    event at ``prev``; writes them from slot ``n`` (while below ``cap``; an OFF event's index
+    is ``pix + off``). Returns (n, diff at t_e, last event time)."""
     d1 = d0 + s * (t_e - t_s)
     up = d1 >= 0
     if up:
@@ -207,7 +207,7 @@ def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, out_t, out
             break
         if n < cap:
             out_t[n] = tev
-            out_i[n] = pix
+            out_i[n] = pix if up else pix + off
             out_on[n] = up
         n += 1
         kept += 1
@@ -216,7 +216,7 @@ def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, out_t, out
 
 
 def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_noise, pol,
-                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, out_t, out_i,
+                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i,
                    out_on):  # fmt: skip  # pragma: no cover - compiled
     """Events of the listed pixels, in the numpy path's order (threshold pixels; then the
     noisy pixels' crossings before their noise event, the noise events, the crossings after).
@@ -231,13 +231,13 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
         i = cand[c]
         n, d_fin[c], tl_fin[c] = _crossings(
             np.float64(diff[i]), np.float64(slope[i]), t_a, t_end, np.float64(th_on[i]),
-            np.float64(th_off[i]), t_last[i], refractory, i, out_t, out_i, out_on, n, cap,
+            np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, n, cap,
         )  # fmt: skip
     for c in range(n_noisy):
         i = noisy[c]
         n, dm, tl = _crossings(
             np.float64(diff[i]), np.float64(slope[i]), t_a, t_noise[c], np.float64(th_on[i]),
-            np.float64(th_off[i]), t_last[i], refractory, i, out_t, out_i, out_on, n, cap,
+            np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, n, cap,
         )  # fmt: skip
         d_mid[c] = np.float32(dm)
         tl_mid[c] = tl
@@ -248,14 +248,14 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
             d_mid[c] = np.float32(0.0)
             if n < cap:
                 out_t[n] = t_noise[c]
-                out_i[n] = noisy[c]
+                out_i[n] = noisy[c] if pol[c] else noisy[c] + off
                 out_on[n] = pol[c]
             n += 1
     for c in range(n_noisy):
         i = noisy[c]
         n, d_fin[n_cand + c], tl_fin[n_cand + c] = _crossings(
             np.float64(d_mid[c]), np.float64(slope[i]), t_noise[c], t_end, np.float64(th_on[i]),
-            np.float64(th_off[i]), tl_mid[c], refractory, i, out_t, out_i, out_on, n, cap,
+            np.float64(th_off[i]), tl_mid[c], refractory, i, off, out_t, out_i, out_on, n, cap,
         )  # fmt: skip
     if n <= cap:
         for c in range(m):
@@ -323,11 +323,12 @@ class FastSignal:
         """Forget the cached per-pixel terms (after the emulator's state was set elsewhere)."""
         self.lam_c[:] = np.nan
 
-    def run(self, em, lam: np.ndarray, t_end: float):
+    def run(self, em, lam: np.ndarray, t_end: float, off: int = 0):
         """One signal-path step of emulator ``em`` toward photocurrent ``lam`` (flat float32).
 
         Returns (times [s], pixel indices, polarities), views into reused buffers (copy
-        before the next call), in the numpy path's order (unsorted)."""
+        before the next call), in the numpy path's order (unsorted). ``off``: added to the
+        index of OFF events (``H * W``: flat channel-pixel indices, as counts need them)."""
         k = _kernels()
         p = self.p
         t_a, span = em.t, t_end - em.t
@@ -360,7 +361,7 @@ class FastSignal:
             n = k["events"](
                 em._diff, em._t_last, self.slope, em._theta_on, em._theta_off, self.cand,
                 n_cand, self.noisy, self.t_noise, self.pol, n_noisy, self.d_mid, self.tl_mid,
-                t_a, float(t_end), float(p.refractory), self.out_t, self.out_i, self.out_on,
+                t_a, float(t_end), float(p.refractory), off, self.out_t, self.out_i, self.out_on,
             )  # fmt: skip
             if n <= self.out_t.size:
                 break
