@@ -27,12 +27,13 @@ from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import (
     SensorInstance,
     drift_suppression,
-    log_diffusion,
+    noise_bandwidth,
     photoreceptor_bandwidth,
 )
 from evgrasp.perception.events.preset_file import get_preset
 from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.events.radiometry import check_image, photoelectron_rate
+from evgrasp.perception.events.signal_kernel import bright_noise_factor
 from evgrasp.perception.events.static import sample_static
 from evgrasp.perception.events.types import EVENT_DTYPE
 
@@ -203,9 +204,12 @@ class EventEmulator:
             self._area_cache[s] = cached
         return cached
 
-    def _rates(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _rates(
+        self, lam: np.ndarray, log_lam: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32), as
-        :func:`~.pixel.noise_rates`; sets ``self._leak`` to the leak at ``lam`` [Hz]."""
+        :func:`~.pixel.noise_rates`; sets ``self._leak`` to the leak at ``lam`` [Hz].
+        ``log_lam``: ``log(lam)`` where the caller has it."""
         p = self.preset.pixel
         f32 = np.float32
         if p.bandwidth_order == 1.0 and p.noise_exponent == 1.0:
@@ -215,7 +219,11 @@ class EventEmulator:
             np.divide(lam, d, out=d)
             d *= f32((2 * np.pi * p.noise_bandwidth_max) ** 2)
         else:
-            d = log_diffusion(lam, p).astype(f32)
+            # log_diffusion, with its bright-light factor from the log level (an exp, not a pow).
+            xm = np.maximum(lam, f32(1e-9))
+            d = (2.0 * np.pi * noise_bandwidth(xm, p)) ** 2 / xm
+            if p.noise_exponent != 1.0:
+                d *= bright_noise_factor(np.log(lam) if log_lam is None else log_lam, p)
         leak = self._leak_dark + self._leak_photo * lam if self._has_photo_leak else self._leak_dark
         self._leak = leak
         r_on = d * self._c_on
@@ -243,7 +251,7 @@ class EventEmulator:
         self._t_last[:] = -np.inf
         self.t = float(t)
         if steady_state:
-            r_on, r_off = self._rates(lam)
+            r_on, r_off = self._rates(lam, self._level)
             with np.errstate(divide="ignore"):
                 age = np.minimum(
                     self.rng.standard_exponential(lam.size) / (r_on + r_off),
@@ -392,13 +400,14 @@ class EventEmulator:
         t_a, span = self.t, t_end - self.t
         f32 = np.float32
         alpha = -np.expm1(photoreceptor_bandwidth(lam, p) * f32(-2.0 * np.pi * span))
-        dlevel = np.log(lam)
+        log_lam = np.log(lam)
+        dlevel = log_lam.copy()
         dlevel -= self._level
         dlevel *= alpha
         slope = dlevel * f32(1.0 / span)
         # Noise: hazards of the new photocurrent, by time rescaling of unit-exponential budgets.
         # Hazards are off during the refractory period; only recently fired pixels need that.
-        r_on, r_off = self._rates(lam)
+        r_on, r_off = self._rates(lam, log_lam)
         slope += self._leak * self._theta_on  # d(diff)/dt, constant within the frame
         self._budget_on -= r_on * f32(span)
         self._budget_off -= r_off * f32(span)

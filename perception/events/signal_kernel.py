@@ -29,6 +29,14 @@ import numpy as np
 from evgrasp.perception.events.pixel import PixelParams
 
 
+def bright_noise_factor(log_lam: np.ndarray, p: PixelParams) -> np.ndarray:
+    """``(lam_n / lam)^(beta - 1)``, the bright-light factor of the log diffusion
+    (:func:`.pixel.log_diffusion`), as ``exp((beta - 1) (log lam_n - log lam))`` from the log
+    photocurrent (float32; numpy's SIMD exp: both signal paths call this)."""
+    f32 = np.float32
+    return np.exp(f32(p.noise_exponent - 1.0) * (f32(math.log(p.noise_corner)) - log_lam))
+
+
 def _pow32(x, e):  # pragma: no cover - compiled
     """``x ** e`` as numpy evaluates it for a float32 array and a Python float (square /
     sqrt / identity fast paths)."""
@@ -53,11 +61,12 @@ def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
     return m
 
 
-def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
-                  c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c,
+def _rates_kernel(changed, m, lam, logs, bright, th_on, th_off, gain, leak_dark, leak_photo,
+                  c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c,
                   consts):  # fmt: skip  # pragma: no cover - compiled
     """The photocurrent's per-pixel terms of the ``m`` changed pixels, into the caches: log
-    level (given: ``logs``), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
+    level (given: ``logs``; ``bright``: :func:`.emulator.bright_noise_factor` of each, or
+    empty), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
     them, leak drift ``leak * theta_on``, photoreceptor step ``alpha``. Iterations are
     independent (``prange``).
 
@@ -87,7 +96,7 @@ def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_ph
             w = f32(2.0 * np.pi) * fn
             d = w * w / xm
             if beta_m1 != 0.0:
-                d = d * _pow32(corner / xm, beta_m1)
+                d = d * bright[c]
         lth = leak * th_on[i]
         a = lth * f32(2.0)
         a = a / (d * gain[i])
@@ -341,9 +350,12 @@ class FastSignal:
         m = k["changed"](lam, self.lam_c, self.changed, self.values)
         # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
+        bright = self.logs[:0]
+        if not self._closed and p.noise_exponent != 1.0:
+            bright = bright_noise_factor(logs, p)
         k["rates"](
-            self.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
-            em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
+            self.changed, m, lam, logs, bright, em._theta_on, em._theta_off, em._gain,
+            em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts,
         )  # fmt: skip
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
