@@ -27,12 +27,13 @@ from evgrasp.perception.events.errors import EventError
 from evgrasp.perception.events.pixel import (
     SensorInstance,
     drift_suppression,
-    log_diffusion,
+    noise_bandwidth,
     photoreceptor_bandwidth,
 )
 from evgrasp.perception.events.preset_file import get_preset
 from evgrasp.perception.events.presets import SensorPreset
 from evgrasp.perception.events.radiometry import check_image, photoelectron_rate
+from evgrasp.perception.events.signal_kernel import bright_noise_factor
 from evgrasp.perception.events.static import sample_static
 from evgrasp.perception.events.types import EVENT_DTYPE
 
@@ -77,6 +78,9 @@ class EventEmulator:
             Lambertian surface (default: the preset's "thesis lab" value).
         seed: Seed of the sensor instance (mismatch) and of all noise draws.
         distortion: Apply the preset's lens distortion to input images.
+        fast: Run the signal path as compiled kernels (:mod:`.signal_kernel`); default: when
+            numba is installed (:func:`.accel.available`). ``False``: the numpy path, which
+            defines it.
     """
 
     def __init__(
@@ -86,7 +90,10 @@ class EventEmulator:
         scene_lux: float | None = None,
         seed: int = 0,
         distortion: bool = True,
+        fast: bool | None = None,
     ) -> None:
+        from evgrasp.perception.events import accel
+
         self.preset = get_preset(preset)
         self.preset.pixel.validate()
         lux = self.preset.scene_lux if scene_lux is None else scene_lux
@@ -129,6 +136,12 @@ class EventEmulator:
         self._hot_idx = np.flatnonzero(self._hot_on)
         self._theta_min = np.minimum(self._theta_on, self._theta_off)
         self._leak = self._leak_dark  # leak of the present photocurrent, set by _rates
+        self.fast = accel.available() if fast is None else bool(fast)
+        self._fast = None
+        if self.fast:
+            from evgrasp.perception.events.signal_kernel import FastSignal
+
+            self._fast = FastSignal(n, self.preset.pixel)
 
     def reseed(self, seed: int) -> None:
         """Restart the noise draws from ``seed``; the sensor instance (mismatch) is kept.
@@ -191,9 +204,12 @@ class EventEmulator:
             self._area_cache[s] = cached
         return cached
 
-    def _rates(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _rates(
+        self, lam: np.ndarray, log_lam: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Noise hazards (r_on, r_off) in [Hz] for flat photocurrent ``lam`` (float32), as
-        :func:`~.pixel.noise_rates`; sets ``self._leak`` to the leak at ``lam`` [Hz]."""
+        :func:`~.pixel.noise_rates`; sets ``self._leak`` to the leak at ``lam`` [Hz].
+        ``log_lam``: ``log(lam)`` where the caller has it."""
         p = self.preset.pixel
         f32 = np.float32
         if p.bandwidth_order == 1.0 and p.noise_exponent == 1.0:
@@ -203,7 +219,11 @@ class EventEmulator:
             np.divide(lam, d, out=d)
             d *= f32((2 * np.pi * p.noise_bandwidth_max) ** 2)
         else:
-            d = log_diffusion(lam, p).astype(f32)
+            # log_diffusion, with its bright-light factor from the log level (an exp, not a pow).
+            xm = np.maximum(lam, f32(1e-9))
+            d = (2.0 * np.pi * noise_bandwidth(xm, p)) ** 2 / xm
+            if p.noise_exponent != 1.0:
+                d *= bright_noise_factor(np.log(lam) if log_lam is None else log_lam, p)
         leak = self._leak_dark + self._leak_photo * lam if self._has_photo_leak else self._leak_dark
         self._leak = leak
         r_on = d * self._c_on
@@ -231,7 +251,7 @@ class EventEmulator:
         self._t_last[:] = -np.inf
         self.t = float(t)
         if steady_state:
-            r_on, r_off = self._rates(lam)
+            r_on, r_off = self._rates(lam, self._level)
             with np.errstate(divide="ignore"):
                 age = np.minimum(
                     self.rng.standard_exponential(lam.size) / (r_on + r_off),
@@ -329,28 +349,65 @@ class EventEmulator:
 
         Returns the events of the interval, sorted by time.
         """
+        out = self._step(image, t_end)
+        return np.zeros(0, dtype=EVENT_DTYPE) if out is None else self._to_events(*out)
+
+    def step_pixels(self, image: np.ndarray, t_end: float) -> np.ndarray:
+        """As :meth:`step`, but each event only as its flat channel-pixel index ``c * H * W +
+        y * W + x`` (``c`` = 0 ON, 1 OFF), in no particular order: what per-pixel counts need
+        (``np.bincount``), without the time sort or an event array. Shape (N,), int64."""
+        hw = self.shape[0] * self.shape[1]
+        lam = self._step_input(image, t_end)
+        if lam is None:
+            return np.zeros(0, dtype=np.int64)
+        if self._fast is not None:  # the kernel writes OFF events at index + H * W
+            return self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end, hw)[1].copy()
+        _, idx, on = self._signal_numpy(lam, t_end)
+        flat = np.where(on, 0, hw)
+        flat += idx
+        return flat
+
+    def _step(self, image: np.ndarray, t_end: float):
+        lam = self._step_input(image, t_end)
+        return None if lam is None else self._signal_raw(lam, t_end)
+
+    def _step_input(self, image: np.ndarray, t_end: float) -> np.ndarray | None:
+        """The step's photocurrent (flat), or None after starting (the first frame)."""
         if not math.isfinite(t_end) or t_end <= self.t:
             raise EventError(f"t_end={t_end} must be after the present time {self.t}")
         lam = self.photocurrent(image).ravel()
         if self._level is None:
             self.reset(image, t_end)
-            return np.zeros(0, dtype=EVENT_DTYPE)
-        ev = self._signal(lam, t_end)
-        return ev
+            return None
+        return lam
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
-        """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat)."""
+        """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat): the
+        events, sorted."""
+        return self._to_events(*self._signal_raw(lam, t_end))
+
+    def _signal_raw(self, lam: np.ndarray, t_end: float):
+        """(times [s], flat pixel indices, polarities) of the signal path, unsorted."""
+        if self._fast is not None:
+            t, idx, on = self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end)
+            return t.copy(), idx.copy(), on.copy()
+        return self._signal_numpy(lam, t_end)
+
+    def _signal_numpy(self, lam: np.ndarray, t_end: float):
+        """The signal path in numpy passes over all pixels (the definition the compiled
+        kernels follow): (times [s], flat pixel indices, polarities), unsorted."""
         p = self.preset.pixel
         t_a, span = self.t, t_end - self.t
         f32 = np.float32
         alpha = -np.expm1(photoreceptor_bandwidth(lam, p) * f32(-2.0 * np.pi * span))
-        dlevel = np.log(lam)
+        log_lam = np.log(lam)
+        dlevel = log_lam.copy()
         dlevel -= self._level
         dlevel *= alpha
         slope = dlevel * f32(1.0 / span)
         # Noise: hazards of the new photocurrent, by time rescaling of unit-exponential budgets.
         # Hazards are off during the refractory period; only recently fired pixels need that.
-        r_on, r_off = self._rates(lam)
+        r_on, r_off = self._rates(lam, log_lam)
         slope += self._leak * self._theta_on  # d(diff)/dt, constant within the frame
         self._budget_on -= r_on * f32(span)
         self._budget_off -= r_off * f32(span)
@@ -400,7 +457,7 @@ class EventEmulator:
         t = np.concatenate([q[0] for q in parts])
         idx = np.concatenate([q[1] for q in parts])
         on = np.concatenate([q[2] for q in parts])
-        return self._to_events(t, idx, on)
+        return t, idx, on
 
     def _noise_split(self, pix, d0, s, t_noise, pol, t_a, t_end):
         """Crossings before a noise event, the noise event (resetting diff), crossings after."""
@@ -449,11 +506,18 @@ class EventEmulator:
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(pending | (ss == 0), 0.0, (level - d0s) / ss)
         t_cross = t_s[seg] + np.clip(frac, 0.0, None)
-        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = last event; a segmented cummax.
-        big = 1e7
-        base = np.maximum(self._t_last[pix], -big / 4)[seg]
-        a = np.maximum(t_cross - j * R, base) + seg * big
-        t_ev = np.maximum.accumulate(a) - seg * big + j * R
+        # Refractory: t_j = max(t_cross_j, t_{j-1} + R), t_0 = the last event, level by level
+        # over the segments that have a level j (segments by descending k: a prefix).
+        t_ev = np.empty_like(t_cross)
+        first = np.cumsum(k) - k
+        prev = self._t_last[pix].copy()
+        order = np.argsort(-k, kind="stable")
+        neg_k = -k[order]
+        for lv in range(1, int(k.max()) + 1):
+            act = order[: np.searchsorted(neg_k, -lv, side="right")]
+            pos = first[act] + (lv - 1)
+            prev[act] = np.maximum(t_cross[pos], prev[act] + R)
+            t_ev[pos] = prev[act]
         keep = t_ev <= t_e[seg]
         n_kept = np.bincount(seg[keep], minlength=pix.size)
         d_end = d1 - np.where(up, 1.0, -1.0) * n_kept * th
