@@ -3,11 +3,14 @@
 python scripts/sensor_fit_recovery.py [--presets 5] [--size 320x240] [--seconds 30] [--json]
 
 For each of ``--presets`` random cameras (the evk1-vga pixel model with every fitted parameter
-drawn around its value, a fixed sensor instance per camera): record a uniform white card at
-two light levels (3 and 1000 lux at the sensor, ``--seconds`` each) plus a 1 s lens-capped
-recording, as EVT 3.0 files; fit them with the ``evgrasp sensor fit`` command; compare the
-fitted parameters with the truth and the hot pixels found with the camera's own; then record a
-third level (30 lux) and compare ``evgrasp sensor check``'s prediction with it.
+drawn around its value, a fast-leak tail population and pixels without the light-driven leak
+included, a fixed sensor instance per camera): record a uniform white card at three light
+levels (3, 100 and 1000 lux at the sensor, ``--seconds`` each: one noise-rich, two
+leak-dominated 10x apart, which separate the dark and light-driven leak) plus a 1 s
+lens-capped recording, as EVT 3.0 files; fit them with the ``evgrasp sensor fit`` command;
+compare the fitted parameters with the truth and the hot pixels found with the camera's own;
+then record a level between them (30 lux) and compare ``evgrasp sensor check``'s prediction
+and its 90 % intervals with it.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 from evgrasp.perception.events import EventEmulator, get_preset, write_preset
 from evgrasp.perception.events.io import write_events
 
-LEVELS = (3.0, 1000.0)
+LEVELS = (3.0, 100.0, 1000.0)
 """Fitted light levels, [lux] at the sensor."""
 THIRD = 30.0
 """The level the fit has not seen, [lux] at the sensor."""
@@ -48,6 +51,10 @@ def random_camera(base, rng: np.random.Generator, seed: int):
         leak_sigma=float(rng.uniform(1.5, 2.6)),
         leak_photo=p.leak_photo * f(0.5, 2.0),
         leak_photo_sigma=float(rng.uniform(0.2, 0.5)),
+        tail_fraction=float(rng.uniform(0.01, 0.04)),
+        tail_rate=f(0.6, 2.0),
+        tail_sigma=float(rng.uniform(0.3, 0.6)),
+        photo_silent_fraction=float(rng.uniform(0.02, 0.08)),
     )
     return dataclasses.replace(base, name=f"camera-{seed}", pixel=px, sensor_seed=seed)
 
@@ -71,6 +78,10 @@ def truth_values(p) -> dict:
         "leak_sigma": p.leak_sigma,
         "leak_photo": p.leak_photo,
         "leak_photo_sigma": p.leak_photo_sigma,
+        "tail_fraction": p.tail_fraction,
+        "tail_rate": p.tail_rate,
+        "tail_sigma": p.tail_sigma,
+        "photo_silent_fraction": p.photo_silent_fraction,
         "refractory": p.refractory,
     }
 
@@ -131,6 +142,9 @@ def main() -> None:
                 "hot_recall": len(true_hot & found) / max(len(true_hot), 1),
                 "fit_wall_s": fit["wall_s"],
                 "prediction": chk["errors"],
+                "within_interval": chk["within_interval"],
+                "mean_rate_interval_ratio": (chk["predicted_interval"]["mean_rate_hz"][1]
+                                             / chk["predicted_interval"]["mean_rate_hz"][0]),
                 "predicted": chk["predicted"],
                 "measured": chk["measured"],
             })  # fmt: skip
@@ -148,6 +162,8 @@ def main() -> None:
             k: max(abs(r["rel_errors"][k]) for r in rows) for k in rows[0]["rel_errors"]
         },
         "min_hot_recall": min(r["hot_recall"] for r in rows),
+        "all_within_interval": all(all(r["within_interval"].values()) for r in rows),
+        "max_mean_rate_interval_ratio": max(r["mean_rate_interval_ratio"] for r in rows),
         "max_abs_prediction": {
             k: max(abs(r["prediction"][k]) for r in rows) for k in rows[0]["prediction"]
         },

@@ -25,6 +25,11 @@ import numpy as np
 from evgrasp.core.errors import UsageError
 from evgrasp.core.files import atomic_path, log
 
+UNCERTAINTY_METHOD = (
+    "profile likelihood, quadratic (Gauss-Newton) approximation at the solution, scaled by "
+    "the reduced chi-square when above 1"
+)
+
 
 def parse_rec_lux(text: str) -> tuple[str, float]:
     """``PATH:LUX`` (split at the last colon) -> (path, lux)."""
@@ -94,7 +99,7 @@ def cmd_fit(args: argparse.Namespace) -> dict:
     from evgrasp.perception.events import get_preset
     from evgrasp.perception.events.preset_file import write_preset
     from evgrasp.perception.events.presets import PRESETS
-    from evgrasp.perception.events.sensor_fit import Recording, fit
+    from evgrasp.perception.events.sensor_fit import PARAMS, Recording, fit
 
     t0 = time.perf_counter()
     if not args.out or not args.out.endswith(".toml"):
@@ -112,8 +117,13 @@ def cmd_fit(args: argparse.Namespace) -> dict:
     name = Path(args.out).stem
     res = fit(recs, base, name=name)
     base_name = base.name if base.name in PRESETS else "evk1-vga"
+    held_names = [k for k in res.held if k in PARAMS]
     provenance = {"recordings": [r.name for r in recs],
-                  "sensor_lux": [r.sensor_lux for r in recs], "base": base.name}  # fmt: skip
+                  "sensor_lux": [r.sensor_lux for r in recs], "base": base.name,
+                  "free": res.free, "x": [float(v) for v in res.x],
+                  "cov": [float(v) for v in res.cov.ravel()], "held": held_names,
+                  "held_lo": [res.held[k]["prior"][0] for k in held_names],
+                  "held_hi": [res.held[k]["prior"][1] for k in held_names]}  # fmt: skip
     write_preset(args.out, res.preset, base_name, provenance)
     report = Path(args.report) if args.report else Path(args.out).with_suffix(".png")
     _report_png(report, recs, res)
@@ -123,6 +133,7 @@ def cmd_fit(args: argparse.Namespace) -> dict:
         "out": args.out,
         "report": str(report),
         "fitted": res.fitted,
+        "uncertainty": {"interval_90": res.interval, "method": UNCERTAINTY_METHOD},
         "held": res.held,
         "hot_pixels": res.hot_pixels,
         "refractory_s": res.refractory_s,
@@ -141,14 +152,22 @@ def cmd_fit(args: argparse.Namespace) -> dict:
     }
     if not args.json:
         print(f"fitted {', '.join(f'{k}={v:.4g}' for k, v in res.fitted.items())}")
+        print(f"held {', '.join(res.held) or 'nothing'}")
         print(f"{res.hot_pixels} hot pixels; preset -> {args.out}, report -> {report}")
     return out
 
 
 def cmd_check(args: argparse.Namespace) -> dict:
     from evgrasp.perception.events import get_preset
+    from evgrasp.perception.events.preset_file import fit_table
     from evgrasp.perception.events.recording_stats import static_check
-    from evgrasp.perception.events.sensor_check import compare, predict, summary
+    from evgrasp.perception.events.sensor_check import (
+        INTERVAL_STATS,
+        compare,
+        predict,
+        predict_interval,
+        summary,
+    )
 
     if not args.preset:
         raise UsageError("sensor check needs --preset FILE (or a built-in preset name)")
@@ -165,14 +184,21 @@ def cmd_check(args: argparse.Namespace) -> dict:
     measured = summary(stats.counts, stats.duration_s)
     s_lux = sensor_lux_of(lux, args, preset)
     predicted = predict(preset, s_lux, stats.duration_s, seed=args.seed)
+    model, interval = predict_interval(preset, fit_table(args.preset), s_lux, stats.duration_s,
+                                       seed=args.seed)  # fmt: skip
+    within = {k: bool(interval[k][0] <= measured[k] <= interval[k][1]) for k in INTERVAL_STATS}
     out = {"preset": preset.name, "recording": path, "sensor_lux": s_lux,
            "duration_s": stats.duration_s, "predicted": predicted, "measured": measured,
+           "predicted_interval": interval, "within_interval": within, "model_estimate": model,
            "errors": compare(predicted, measured), "warnings": warnings}  # fmt: skip
     for w in warnings:
         log(f"sensor check: warning: {w}")
     if not args.json:
         for k in ("median_on_hz", "median_off_hz", "on_fraction", "active_fraction"):
             print(f"{k:16s} predicted {predicted[k]:.4g}  measured {measured[k]:.4g}")
+        for k in INTERVAL_STATS:
+            lo, hi = interval[k]
+            print(f"{k:16s} 90 % interval [{lo:.4g}, {hi:.4g}]  measured {measured[k]:.4g}")
     return out
 
 
@@ -192,7 +218,7 @@ def _report_png(path: Path, recs, res) -> None:
     for x, y, _ in res.preset.hot_pixels:
         hot[y, x] = True
     model = TailModel(res.preset, recs)
-    pred = model.predict(res.preset.pixel, hot_bounds(recs))
+    pred, _, _ = model.predict(res.preset.pixel, hot_bounds(recs))
     fig, axes = plt.subplots(2, len(recs), figsize=(4.2 * len(recs), 7.0), squeeze=False)
     centres = np.sqrt(INTERVAL_EDGES_S[1:] * INTERVAL_EDGES_S[:-1])
     for j, (rec, (f_on, f_off, _, _)) in enumerate(zip(recs, pred, strict=True)):

@@ -93,6 +93,14 @@ class PixelParams:
         hot_fraction: Fraction of hot pixels.
         hot_rate: Median extra ON event rate of a hot pixel in [Hz].
         hot_sigma: Log-normal sigma of the hot-pixel rates.
+        tail_fraction: Fraction of the fast-leak tail population: pixels with an extra,
+            light-independent dark leak (ON only, nearly periodic, as measured on Gen3
+            sensors: ~3 % of the pixels at 0.5-5 Hz). 0: none.
+        tail_rate: Median extra leak of a tail pixel in [Hz].
+        tail_sigma: Log-normal sigma of the tail pixels' extra leak.
+        photo_silent_fraction: Fraction of the pixels without the light-driven leak (no tail
+            pixel is one): they stay silent in bright light (as measured on Gen3 sensors:
+            ~5 % of the pixels fire no event in 40 s at 3000 lux). 0: none.
     """
 
     theta_on: float = 0.20
@@ -115,6 +123,10 @@ class PixelParams:
     hot_fraction: float = 1.0e-4
     hot_rate: float = 50.0
     hot_sigma: float = 0.5
+    tail_fraction: float = 0.0
+    tail_rate: float = 1.0
+    tail_sigma: float = 0.5
+    photo_silent_fraction: float = 0.0
 
     def validate(self) -> None:
         """Raise :class:`EventError` naming the first invalid parameter."""
@@ -144,6 +156,10 @@ class PixelParams:
             "hot_fraction",
             "hot_rate",
             "hot_sigma",
+            "tail_fraction",
+            "tail_rate",
+            "tail_sigma",
+            "photo_silent_fraction",
         ]
         if not self.leak_max > 0:
             raise EventError(f"pixel parameter leak_max={self.leak_max} must be positive")
@@ -151,8 +167,11 @@ class PixelParams:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise EventError(f"pixel parameter {name}={value} must be >= 0")
-        if self.hot_fraction > 1:
-            raise EventError(f"pixel parameter hot_fraction={self.hot_fraction} must be <= 1")
+        for name in ("hot_fraction", "tail_fraction"):
+            if getattr(self, name) > 1:
+                raise EventError(f"pixel parameter {name}={getattr(self, name)} must be <= 1")
+        if self.tail_fraction + self.photo_silent_fraction > 1:
+            raise EventError("pixel parameters tail_fraction + photo_silent_fraction must be <= 1")
 
 
 def noise_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
@@ -237,6 +256,14 @@ class SensorInstance:
                 leak[above] = lognormal_mean(p.leak_rate, p.leak_sigma,
                                              rng.standard_normal(int(above.sum())))  # fmt: skip
             np.minimum(leak, p.leak_max, out=leak)
+        if p.tail_fraction > 0 or p.photo_silent_fraction > 0:
+            # Drawn after everything else: a preset without these keeps its sensors.
+            u = rng.random(shape)
+            is_tail = u < p.tail_fraction
+            leak[is_tail] += tail_leak(p, rng.standard_normal(int(is_tail.sum())), rng)
+            s.leak_photo[
+                (u >= p.tail_fraction) & (u < p.tail_fraction + p.photo_silent_fraction)
+            ] = 0.0
         if hot_pixels is not None:
             s.hot = np.zeros(shape)
             for x, y, rate in hot_pixels:
@@ -271,6 +298,21 @@ class SensorInstance:
     def leak_at(self, lam: np.ndarray) -> np.ndarray:
         """Leak-event rate in [Hz] at photocurrent ``lam`` [e-/s]. Shape as ``lam``."""
         return self.leak_dark + self.leak_photo * lam
+
+
+def tail_leak(p: PixelParams, z: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Extra leak [Hz] of tail pixels from standard normals ``z`` (median ``tail_rate``,
+    log-sigma ``tail_sigma``), below ``leak_max`` (redrawn from ``rng`` above it; clipped when
+    ``rng`` is None)."""
+    v = p.tail_rate * np.exp(p.tail_sigma * np.asarray(z, dtype=np.float64))
+    if math.isfinite(p.leak_max):
+        for _ in range(64 if rng is not None else 0):
+            above = v > p.leak_max
+            if not above.any():
+                break
+            v[above] = p.tail_rate * np.exp(p.tail_sigma * rng.standard_normal(int(above.sum())))
+        np.minimum(v, p.leak_max, out=v)
+    return v
 
 
 def lognormal_mean(mean: float, sigma: float, z: np.ndarray) -> np.ndarray:

@@ -133,6 +133,20 @@ def write_preset(
         Path(tmp).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
+def fit_table(name_or_path: str | Path | SensorPreset) -> dict:
+    """The ``[fit]`` table of a preset file (what ``sensor fit`` recorded: the fitted
+    parameters' values and covariance, the held ones' prior ranges), or ``{}`` for a built-in
+    preset or a file without one. The preset itself is read and checked by :func:`load_preset`."""
+    if isinstance(name_or_path, SensorPreset) or not str(name_or_path).endswith(".toml"):
+        return {}
+    try:
+        doc = tomllib.loads(Path(name_or_path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise EventError(f"preset file {name_or_path}: cannot read it ({exc})") from None
+    table = doc.get("fit", {})
+    return table if isinstance(table, dict) else {}
+
+
 def get_preset(name_or_path: str | Path | SensorPreset) -> SensorPreset:
     """A built-in preset by name, a preset file (``*.toml``) by path, or a preset passed
     through. Raises :class:`EventError` naming what was wrong."""

@@ -67,3 +67,105 @@ def compare(predicted: dict, measured: dict) -> dict:
             predicted["active_fraction"] - measured["active_fraction"]
         ),
     }
+
+
+INTERVAL_DRAWS = 200
+"""Parameter draws behind a prediction interval."""
+INTERVAL_STATS = ("mean_rate_hz", "active_fraction", "on_fraction")
+"""Statistics that get a prediction interval."""
+
+
+def parameter_draws(preset: SensorPreset, fit: dict, n: int, rng: np.random.Generator):
+    """``n`` pixel-parameter draws: the fitted parameters from their covariance (``fit``, the
+    preset file's ``[fit]`` table: ``free``, ``x``, ``cov``), the held ones uniform (log-uniform
+    for scales) over their prior ranges (``held``, ``held_lo``, ``held_hi``). Without a fit
+    table every parameter of :data:`~.sensor_fit.PARAMS` is held over its prior range."""
+    from evgrasp.perception.events.sensor_fit import (
+        _BOUNDS,
+        _LINEAR,
+        PARAMS,
+        param_value,
+        prior_range,
+        with_values,
+    )
+
+    p = preset.pixel
+    free = list(fit.get("free", []))
+    if fit:
+        held = list(fit.get("held", []))
+        ranges = dict(zip(held, zip(fit.get("held_lo", []), fit.get("held_hi", []),
+                                    strict=True), strict=True))  # fmt: skip
+    else:
+        held = [k for k in PARAMS if param_value(p, k) > 0 or k in _LINEAR]
+        ranges = {k: tuple(prior_range(k, param_value(p, k))) for k in held}
+    x = np.asarray(fit.get("x", []), np.float64)
+    cov = np.asarray(fit.get("cov", []), np.float64).reshape(len(free), len(free))
+    if free:
+        val, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+        root = vec * np.sqrt(np.maximum(val, 0.0))
+    draws = []
+    for _ in range(n):
+        vals = {}
+        if free:
+            xs = x + root @ rng.standard_normal(len(free))
+            for k, v in zip(free, xs, strict=True):
+                lo, hi = _BOUNDS[k]
+                vals[k] = float(np.clip(v if k in _LINEAR else np.exp(v), lo, hi))
+        for k in held:
+            lo, hi = ranges[k]
+            if k in _LINEAR or lo <= 0:
+                vals[k] = float(rng.uniform(lo, hi))
+            else:
+                vals[k] = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+        if "tail_fraction" in vals:
+            vals["tail_fraction"] = min(vals["tail_fraction"], 1.0)
+        draws.append(with_values(p, vals))
+    return draws
+
+
+def model_stats(preset: SensorPreset, p, sensor_lux: float, duration_s: float,
+                model=None) -> dict:  # fmt: skip
+    """Mean rate [Hz], active fraction and ON share of a uniform recording at ``sensor_lux``
+    for ``duration_s`` [s], from the fit's renewal model (:class:`~.sensor_fit.TailModel`)
+    with pixel parameters ``p``; hot pixels (the preset's list, else its random share) add
+    their rate on top."""
+    from evgrasp.perception.events.sensor_fit import TailModel
+
+    model = model or TailModel(preset)
+    lam = sensor_lux * preset.optics.electrons_per_lux + preset.pixel.dark_current
+    pop = model.population(p, lam, duration_s, truncate=True)
+    on, off = pop.means()
+    n_pix = preset.width * preset.height
+    if preset.hot_pixels:
+        share = len(preset.hot_pixels) / n_pix
+        hot = float(np.mean([h[2] for h in preset.hot_pixels]))
+    else:
+        share = p.hot_fraction
+        hot = p.hot_rate * float(np.exp(0.5 * p.hot_sigma**2))
+    active = float(pop.w @ (1.0 - pop.p_silent()))
+    mean = on + off + share * hot
+    return {
+        "mean_rate_hz": mean,
+        "active_fraction": (1.0 - share) * active + share,
+        "on_fraction": (on + share * hot) / mean if mean > 0 else 0.0,
+    }
+
+
+def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duration_s: float,
+                     seed: int = 0, draws: int = INTERVAL_DRAWS) -> tuple[dict, dict]:  # fmt: skip
+    """The model's best estimate and 90 % interval ``[lo, hi]`` of each of
+    :data:`INTERVAL_STATS`, propagating the fit's uncertainty and the held parameters' prior
+    ranges (:func:`parameter_draws`). The interval always contains the best estimate."""
+    from evgrasp.perception.events.sensor_fit import TailModel
+
+    model = TailModel(preset)
+    best = model_stats(preset, preset.pixel, sensor_lux, duration_s, model)
+    rng = np.random.default_rng([seed, 90])
+    rows = [model_stats(preset, p, sensor_lux, duration_s, model)
+            for p in parameter_draws(preset, fit, draws, rng)]  # fmt: skip
+    interval = {}
+    for k in INTERVAL_STATS:
+        v = np.array([r[k] for r in rows])
+        lo, hi = np.percentile(v, [5, 95])
+        interval[k] = [float(min(lo, best[k])), float(max(hi, best[k]))]
+    return best, interval
