@@ -28,7 +28,14 @@ from evgrasp.perception.events.recording_stats import gather, grouped_median, st
 from evgrasp.perception.events.types import make_events
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import gen3_noise_recordings as gen3
 import sensor_fit_recovery as recovery
+
+GEN3 = Path(__file__).resolve().parents[2] / "shared" / "data" / "gen3_noise"
+needs_gen3 = pytest.mark.skipif(
+    not all((GEN3 / f"noise_{p}_{t}.npy").is_file() for p in ("pos", "neg") for t in gen3.LEVELS),
+    reason="../shared/data/gen3_noise/ not present",
+)
 
 
 def small_base(w: int = 160, h: int = 120):
@@ -208,11 +215,19 @@ def fitted(tmp_path_factory):
 def test_fit_recovers_the_camera(fitted) -> None:
     _, cam, em, fit, out = fitted
     truth = recovery.truth_values(cam.pixel)
-    assert not fit["held"], fit["held"]
+    assert set(fit["held"]) <= {"dead_fraction"}, fit["held"]
     for k in ("noise_bandwidth_max", "noise_exponent", "theta_ratio", "leak_rate", "leak_photo"):
         assert fit["fitted"][k] == pytest.approx(truth[k], rel=0.10), k
-    for k in ("noise_gain_sigma", "leak_sigma", "leak_photo_sigma"):
+    for k in ("noise_gain_sigma", "leak_sigma", "leak_photo_sigma", "tail_fraction", "tail_rate",
+              "photo_silent_fraction"):  # fmt: skip
         assert fit["fitted"][k] == pytest.approx(truth[k], rel=0.20), k
+    assert fit["fitted"]["tail_sigma"] == pytest.approx(truth["tail_sigma"], rel=0.35)
+    # Every fitted parameter carries its 90 % interval, and the truth is near it.
+    ci = fit["uncertainty"]["interval_90"]
+    for k in truth:
+        if k in ci:
+            lo, hi = ci[k]
+            assert lo <= fit["fitted"][k] <= hi and hi / lo < 4.0, (k, lo, hi)
     assert fit["fitted"]["refractory"] == pytest.approx(1e-3, abs=5e-6)
     true_hot = {(int(x), int(y)) for y, x in zip(*np.nonzero(em.sensor.hot), strict=True)}
     found = {(x, y) for x, y, _ in load_preset(out).hot_pixels}
@@ -233,6 +248,11 @@ def test_check_predicts_a_level_the_fit_did_not_see(fitted) -> None:
     assert r["predicted"]["median_on_hz"] == pytest.approx(r["measured"]["median_on_hz"], rel=0.1)
     assert r["predicted"]["median_off_hz"] == pytest.approx(r["measured"]["median_off_hz"], rel=0.1)
     assert abs(r["predicted"]["on_fraction"] - r["measured"]["on_fraction"]) <= 0.03
+    # The 90 % intervals contain what was measured and are informative.
+    assert set(r["within_interval"]) == {"mean_rate_hz", "active_fraction", "on_fraction"}
+    assert all(r["within_interval"].values()), (r["predicted_interval"], r["measured"])
+    lo, hi = r["predicted_interval"]["mean_rate_hz"]
+    assert lo <= r["predicted"]["mean_rate_hz"] <= hi and hi / lo <= 3.0
 
 
 def test_fit_refuses_bad_input(fitted, tmp_path) -> None:
@@ -245,7 +265,6 @@ def test_fit_refuses_bad_input(fitted, tmp_path) -> None:
                        "--out", str(tmp_path / "x.toml"), "--quiet")  # fmt: skip
 
     cases = {
-        "two or more": fit(lit),
         "REC:LUX": fit(str(d / "3.raw"), f"{d / '1000.raw'}:1000"),
         "not a number": fit(f"{d / '3.raw'}:bright", f"{d / '1000.raw'}:1000"),
         "same illuminance": fit(lit, f"{d / '1000.raw'}:3"),
@@ -269,6 +288,120 @@ def test_fit_refuses_bad_input(fitted, tmp_path) -> None:
         assert needle in proc.stderr and "Traceback" not in proc.stderr, (needle, proc.stderr)
         assert len(proc.stderr.strip().splitlines()) <= 2, proc.stderr
     assert not (tmp_path / "x.toml").exists()
+
+
+# ------------------------------------------------------------- a real sensor's statistics
+def test_tail_silent_and_dead_pixels_are_drawn_after_the_rest() -> None:
+    """The new populations keep every other per-pixel draw (same seed, same sensor)."""
+    from evgrasp.perception.events.pixel import SensorInstance
+
+    p = get_preset("evk1-vga").pixel
+    q = dataclasses.replace(p, tail_fraction=0.05, tail_rate=1.5, tail_sigma=0.4, leak_max=5.0,
+                            photo_silent_fraction=0.1, dead_fraction=0.01)  # fmt: skip
+    a = SensorInstance.sample((200, 200), p, np.random.default_rng(3))
+    b = SensorInstance.sample((200, 200), q, np.random.default_rng(3))
+    assert np.array_equal(a.gain[b.gain > 1e-20], b.gain[b.gain > 1e-20])
+    assert (b.gain < 1e-20).mean() == pytest.approx(0.01, abs=0.003)
+    silent = (b.leak_photo == 0) & (b.gain > 1e-20)
+    assert silent.mean() == pytest.approx(0.1, abs=0.01)
+    extra = b.leak_dark - np.minimum(a.leak_dark, 5.0)
+    tail = extra > 1e-9
+    assert tail.mean() == pytest.approx(0.05, abs=0.006)
+    assert np.median(extra[tail]) == pytest.approx(1.5, rel=0.1) and extra.max() <= 5.0
+
+
+@needs_gen3
+def test_gen3_recordings_read_the_histograms_as_published() -> None:
+    """Read at bin centres, the measured histograms give 6.0 ON / 4.5 OFF Hz median at 0.1 lux
+    (the published values the evk1-vga preset matches, +-15 %), and the built recording has
+    them; at 3000 lux no OFF event."""
+    ev = gen3.uniform_field(GEN3, "0.1lux", (40, 50), 5.0, seed=1)
+    stats = gather([ev], (40, 50))
+    med_on = grouped_median(stats.counts[0]) / stats.duration_s
+    med_off = grouped_median(stats.counts[1]) / stats.duration_s
+    assert med_on == pytest.approx(6.0, rel=0.15) and med_off == pytest.approx(4.5, rel=0.15)
+    bright = gen3.uniform_field(GEN3, "3klux", (40, 50), 10.0, seed=1)
+    assert bright.size and bright["p"].all()
+
+
+@pytest.fixture(scope="module")
+def gen3_fit(tmp_path_factory):
+    """The README recipe on the real sensor's statistics: uniform-field recordings at 0.1 and
+    3000 lux at the sensor (96 x 72 pixels, 10 s and 40 s), fitted by the command."""
+    d = tmp_path_factory.mktemp("gen3")
+    base = small_base(96, 72)
+    write_preset(d / "base.toml", base, "evk1-vga")
+    files = gen3.write_recordings(GEN3, d, (72, 96), {"0.1lux": 10.0, "3klux": 40.0}, seed=0)
+    out = d / "gen3.toml"
+    proc = run_cli("sensor", "fit", *(f"{p}:{lux:g}" for p, lux in files.values()),
+                   "--sensor-lux", "--base-preset", str(d / "base.toml"), "--out", str(out),
+                   "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return d, files, out, json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@needs_gen3
+def test_fit_matches_the_real_sensor_distributions(gen3_fit) -> None:
+    """Acceptance: at both fitted levels the per-pixel ON and OFF rate distributions within KS
+    0.05, the active fraction within 0.03 and the top-1 % share within 0.05."""
+    _, _, out, fit = gen3_fit
+    assert len(fit["goodness"]) == 2
+    for name, g in fit["goodness"].items():
+        assert g["ks_on"] <= 0.05 and g["ks_off"] <= 0.05, (name, g)
+        assert abs(g["active_fraction_fitted"] - g["active_fraction_measured"]) <= 0.03, g
+        assert abs(g["top1_share_fitted"] - g["top1_share_measured"]) <= 0.05, g
+        assert g["window_s"] > 9.0
+    # The tail carries a large share of the bright events (measured ~0.2).
+    assert fit["goodness"]["gen3_3klux.raw"]["top1_share_measured"] > 0.15
+    # One leak-dominated level: the dark leak is held, saying what would identify it.
+    for k in ("leak_rate", "leak_sigma", "noise_exponent"):
+        assert k in fit["held"] and fit["held"][k]["identify_with"], k
+        lo, hi = fit["held"][k]["prior"]
+        assert lo < fit["held"][k]["value"] < hi
+    ci = fit["uncertainty"]["interval_90"]
+    assert "profile likelihood" in fit["uncertainty"]["method"]
+    for k in fit["fitted"]:
+        assert k in ci or k in ("refractory", "dead_fraction"), k
+        assert k not in fit["held"]
+    preset = load_preset(out)
+    assert preset.pixel.tail_fraction > 0 and preset.pixel.photo_silent_fraction > 0
+
+
+@needs_gen3
+def test_check_on_the_real_sensor_reports_intervals(gen3_fit) -> None:
+    """The recipe's check: the fitted level is inside its own intervals."""
+    _, files, out, _ = gen3_fit
+    path, lux = files["3klux"]
+    proc = run_cli("sensor", "check", "--preset", str(out), f"{path}:{lux:g}", "--sensor-lux",
+                   "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert all(r["within_interval"].values()), (r["predicted_interval"], r["measured"])
+    assert {"mean_rate_hz", "active_fraction"} <= set(r["predicted"])
+
+
+@needs_gen3
+@pytest.mark.slow
+def test_real_level_the_fit_did_not_see(gen3_fit, tmp_path) -> None:
+    """Acceptance: fitted on the real 3000 lux level alone, the check at the real 0.1 lux level
+    (extrapolated across four decades of light; every noise parameter held over its prior)
+    reports intervals containing the measured values, the mean rate's within 3x."""
+    d, files, _, _ = gen3_fit
+    out = tmp_path / "bright.toml"
+    path, lux = files["3klux"]
+    proc = run_cli("sensor", "fit", f"{path}:{lux:g}", "--sensor-lux", "--base-preset",
+                   str(d / "base.toml"), "--out", str(out), "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    fit = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert "noise_bandwidth_max" in fit["held"]
+    path, lux = files["0.1lux"]
+    proc = run_cli("sensor", "check", "--preset", str(out), f"{path}:{lux:g}", "--sensor-lux",
+                   "--json", "--quiet")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert all(r["within_interval"].values()), (r["predicted_interval"], r["measured"])
+    lo, hi = r["predicted_interval"]["mean_rate_hz"]
+    assert hi / lo <= 3.0
 
 
 @pytest.mark.parametrize(

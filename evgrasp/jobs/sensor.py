@@ -117,7 +117,7 @@ def cmd_fit(args: argparse.Namespace) -> dict:
     name = Path(args.out).stem
     res = fit(recs, base, name=name)
     base_name = base.name if base.name in PRESETS else "evk1-vga"
-    held_names = [k for k in res.held if k in PARAMS]
+    held_names = [k for k in res.held if k in PARAMS or k == "dead_fraction"]
     provenance = {"recordings": [r.name for r in recs],
                   "sensor_lux": [r.sensor_lux for r in recs], "base": base.name,
                   "free": res.free, "x": [float(v) for v in res.x],

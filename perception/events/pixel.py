@@ -101,6 +101,8 @@ class PixelParams:
         photo_silent_fraction: Fraction of the pixels without the light-driven leak (no tail
             pixel is one): they stay silent in bright light (as measured on Gen3 sensors:
             ~5 % of the pixels fire no event in 40 s at 3000 lux). 0: none.
+        dead_fraction: Fraction of dead pixels (no event at any light: no tail or
+            photo-silent pixel is one). 0: none.
     """
 
     theta_on: float = 0.20
@@ -127,6 +129,7 @@ class PixelParams:
     tail_rate: float = 1.0
     tail_sigma: float = 0.5
     photo_silent_fraction: float = 0.0
+    dead_fraction: float = 0.0
 
     def validate(self) -> None:
         """Raise :class:`EventError` naming the first invalid parameter."""
@@ -160,6 +163,7 @@ class PixelParams:
             "tail_rate",
             "tail_sigma",
             "photo_silent_fraction",
+            "dead_fraction",
         ]
         if not self.leak_max > 0:
             raise EventError(f"pixel parameter leak_max={self.leak_max} must be positive")
@@ -170,8 +174,11 @@ class PixelParams:
         for name in ("hot_fraction", "tail_fraction"):
             if getattr(self, name) > 1:
                 raise EventError(f"pixel parameter {name}={getattr(self, name)} must be <= 1")
-        if self.tail_fraction + self.photo_silent_fraction > 1:
-            raise EventError("pixel parameters tail_fraction + photo_silent_fraction must be <= 1")
+        if self.tail_fraction + self.photo_silent_fraction + self.dead_fraction > 1:
+            raise EventError(
+                "pixel parameters tail_fraction + photo_silent_fraction + dead_fraction must "
+                "be <= 1"
+            )
 
 
 def noise_bandwidth(lam: np.ndarray, p: PixelParams) -> np.ndarray:
@@ -256,14 +263,18 @@ class SensorInstance:
                 leak[above] = lognormal_mean(p.leak_rate, p.leak_sigma,
                                              rng.standard_normal(int(above.sum())))  # fmt: skip
             np.minimum(leak, p.leak_max, out=leak)
-        if p.tail_fraction > 0 or p.photo_silent_fraction > 0:
+        if p.tail_fraction > 0 or p.photo_silent_fraction > 0 or p.dead_fraction > 0:
             # Drawn after everything else: a preset without these keeps its sensors.
             u = rng.random(shape)
             is_tail = u < p.tail_fraction
             leak[is_tail] += tail_leak(p, rng.standard_normal(int(is_tail.sum())), rng)
-            s.leak_photo[
-                (u >= p.tail_fraction) & (u < p.tail_fraction + p.photo_silent_fraction)
-            ] = 0.0
+            edge = p.tail_fraction + p.photo_silent_fraction
+            s.leak_photo[(u >= p.tail_fraction) & (u < edge)] = 0.0
+            dead = (u >= edge) & (u < edge + p.dead_fraction)
+            # A dead pixel: thresholds out of reach, no noise, no leak.
+            s.theta_on[dead] = s.theta_off[dead] = 1e3
+            s.gain[dead] = 1e-30
+            leak[dead] = s.leak_photo[dead] = 0.0
         if hot_pixels is not None:
             s.hot = np.zeros(shape)
             for x, y, rate in hot_pixels:

@@ -83,6 +83,7 @@ def parameter_draws(preset: SensorPreset, fit: dict, n: int, rng: np.random.Gene
     from evgrasp.perception.events.sensor_fit import (
         _BOUNDS,
         _LINEAR,
+        DEAD_PRIOR,
         PARAMS,
         param_value,
         prior_range,
@@ -98,6 +99,8 @@ def parameter_draws(preset: SensorPreset, fit: dict, n: int, rng: np.random.Gene
     else:
         held = [k for k in PARAMS if param_value(p, k) > 0 or k in _LINEAR]
         ranges = {k: tuple(prior_range(k, param_value(p, k))) for k in held}
+        held.append("dead_fraction")
+        ranges["dead_fraction"] = (0.0, max(DEAD_PRIOR, p.dead_fraction))
     x = np.asarray(fit.get("x", []), np.float64)
     cov = np.asarray(fit.get("cov", []), np.float64).reshape(len(free), len(free))
     if free:
@@ -109,6 +112,8 @@ def parameter_draws(preset: SensorPreset, fit: dict, n: int, rng: np.random.Gene
         if free:
             xs = x + root @ rng.standard_normal(len(free))
             for k, v in zip(free, xs, strict=True):
+                if k not in _BOUNDS:
+                    continue
                 lo, hi = _BOUNDS[k]
                 vals[k] = float(np.clip(v if k in _LINEAR else np.exp(v), lo, hi))
         for k in held:
@@ -143,10 +148,11 @@ def model_stats(preset: SensorPreset, p, sensor_lux: float, duration_s: float,
         share = p.hot_fraction
         hot = p.hot_rate * float(np.exp(0.5 * p.hot_sigma**2))
     active = float(pop.w @ (1.0 - pop.p_silent()))
-    mean = on + off + share * hot
+    live = 1.0 - p.dead_fraction
+    mean = live * (on + off) + share * hot
     return {
         "mean_rate_hz": mean,
-        "active_fraction": (1.0 - share) * active + share,
+        "active_fraction": (live - share) * active + share,
         "on_fraction": (on + share * hot) / mean if mean > 0 else 0.0,
     }
 
@@ -155,7 +161,9 @@ def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duratio
                      seed: int = 0, draws: int = INTERVAL_DRAWS) -> tuple[dict, dict]:  # fmt: skip
     """The model's best estimate and 90 % interval ``[lo, hi]`` of each of
     :data:`INTERVAL_STATS`, propagating the fit's uncertainty and the held parameters' prior
-    ranges (:func:`parameter_draws`). The interval always contains the best estimate."""
+    ranges (:func:`parameter_draws`). The interval always contains the best estimate. (The
+    prediction is the population's expectation; a check recording's own sampling spread is
+    small beside it for a sensor of thousands of pixels.)"""
     from evgrasp.perception.events.sensor_fit import TailModel
 
     model = TailModel(preset)

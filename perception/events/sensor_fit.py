@@ -81,12 +81,15 @@ PARAMS = (
     "tail_sigma",
     "photo_silent_fraction",
 )
-"""Fitted parameters (``theta_ratio`` = ``theta_off / theta_on``)."""
+"""Parameters fitted by the likelihood. ``dead_fraction`` is counted directly (pixels silent in
+a noise-rich recording) and ``refractory`` read from the shortest intervals."""
+DEAD_PRIOR = 1e-3
+"""Upper end of the prior range of a held dead-pixel fraction (an assumption)."""
 MAX_SPAN = 2.0
 """A fitted parameter's 90 % interval must lie within x/÷ this factor of its value."""
 PRIOR = {
     "noise_bandwidth_max": 1.2,
-    "noise_exponent": 0.2,
+    "noise_exponent": 0.15,
     "theta_ratio": 1.15,
     "noise_gain_sigma": 1.2,
     "leak_rate": 2.0,
@@ -252,8 +255,30 @@ def find_hot_pixels(recs: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
     return mask, np.where(mask, on - np.median(on), 0.0)
 
 
+def noise_rich(r: Recording) -> bool:
+    """A recording whose pixels fire plenty of OFF (noise) events (>= 0.3 per pixel)."""
+    n = r.stats.counts.shape[1] * r.stats.counts.shape[2]
+    return bool(r.stats.counts[1].sum() / n >= 0.3)
+
+
+def dead_pixels(recs: list[Recording]) -> tuple[np.ndarray, bool]:
+    """Dead-pixel mask (H, W): no event in any recording, counted only when a noise-rich
+    recording is among them (where every live pixel fires); and whether it was measured."""
+    rich = [r for r in recs if noise_rich(r)]
+    silent = np.ones(recs[0].stats.shape, dtype=bool)
+    for r in recs:
+        silent &= r.stats.counts.sum(axis=0) == 0
+    if not rich or max(float(np.median(r.stats.counts.sum(axis=0))) for r in rich) < 20:
+        return np.zeros_like(silent), False
+    return silent, True
+
+
 def refractory(recs: list[Recording], base: float) -> tuple[float, bool]:
-    """Refractory period [s] from the shortest intervals, and whether it was measured."""
+    """Refractory period [s] from the shortest intervals of the noise-rich recordings (the
+    leak's nearly periodic intervals say nothing about it), and whether it was measured."""
+    recs = [r for r in recs if noise_rich(r)]
+    if not recs:
+        return base, False
     short = sum(r.stats.short for r in recs)
     total = int(short.sum())
     if total < 1000:
@@ -272,11 +297,7 @@ def leak_dominated(r: Recording) -> bool:
 def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str], dict[str, str]]:
     """Which parameters the recordings can identify (candidates; the fit then drops those its
     profile likelihood does not pin), and why the others are held."""
-    informative = []  # recordings where noise (OFF events) is plentiful
-    for r in recs:
-        n = r.stats.counts.shape[1] * r.stats.counts.shape[2]
-        if r.stats.counts[1].sum() / n >= 0.3:
-            informative.append(photocurrent(r, base))
+    informative = [photocurrent(r, base) for r in recs if noise_rich(r)]
     lit = sorted((r for r in recs if r.sensor_lux > 0), key=lambda r: r.sensor_lux)
     leaky = [photocurrent(r, base) for r in lit if leak_dominated(r)]
     free, held = [], {}
@@ -532,23 +553,24 @@ def top_share(counts: np.ndarray, w: np.ndarray | None = None, top: float = 0.01
 
 
 def goodness_of(rec: Recording, pop: Population, keep_virtual: np.ndarray, hot: np.ndarray,
-                hot_rate: np.ndarray) -> dict[str, float]:  # fmt: skip
+                hot_rate: np.ndarray, dead: np.ndarray) -> dict[str, float]:  # fmt: skip
     """Fitted against measured over the recording's window (its duration): KS distances of
-    the per-pixel ON and OFF rate (count) distributions over the non-hot pixels, and the
-    active fraction and the top-1 % share over all pixels (the listed hot pixels counted with
-    their listed rate on top of the population's mean)."""
+    the per-pixel ON and OFF rate (count) distributions over the pixels neither hot nor dead,
+    and the active fraction and the top-1 % share over all pixels (the listed hot pixels
+    counted with their listed rate on top of the population's mean, the dead ones silent)."""
     on, off = rec.stats.counts[0], rec.stats.counts[1]
     kept = dataclasses.replace(pop, w=np.where(keep_virtual, pop.w, 0.0))
     out = {"window_s": rec.stats.duration_s}
-    for name, meas, idx in (("ks_on", on[~hot], 0), ("ks_off", off[~hot], 1)):
+    live = ~hot & ~dead
+    for name, meas, idx in (("ks_on", on[live], 0), ("ks_off", off[live], 1)):
         k = _k_grid(int(meas.max(initial=0)) + 1)
         model_cdf = 1.0 - kept.sf(k + 1)[idx]
         meas_cdf = np.searchsorted(np.sort(meas.ravel()), k, side="right") / max(meas.size, 1)
         out[name] = float(np.max(np.abs(model_cdf - meas_cdf)))
     n = on.size
-    share_hot = hot.sum() / n
-    wk = kept.w / max(kept.w.sum(), 1e-300) * (1.0 - share_hot)
-    mean_count = float(wk @ kept.counts()) / max(1.0 - share_hot, 1e-300)
+    share_hot, share_dead = hot.sum() / n, dead.sum() / n
+    wk = kept.w / max(kept.w.sum(), 1e-300) * (1.0 - share_hot - share_dead)
+    mean_count = float(wk @ kept.counts()) / max(1.0 - share_hot - share_dead, 1e-300)
     hot_counts = hot_rate[hot] * rec.stats.duration_s + mean_count
     counts = np.concatenate([kept.counts(), hot_counts])
     w = np.concatenate([wk, np.full(hot_counts.size, 1.0 / n)])
@@ -567,10 +589,11 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
     check_recordings(recs, base)
     warnings: list[str] = []
     hot_mask, hot_rate = find_hot_pixels(recs)
-    keep = ~hot_mask
+    dead, measured_dead = dead_pixels(recs)
+    keep = ~hot_mask & ~dead
     R, measured_R = refractory(recs, base.pixel.refractory)
     free, held_why = free_parameters(recs, base)
-    p0 = dataclasses.replace(base.pixel, refractory=R, hot_fraction=0.0)
+    p0 = dataclasses.replace(base.pixel, refractory=R, hot_fraction=0.0, dead_fraction=0.0)
     start_p = p0
     if p0.tail_fraction == 0.0:  # a base without a tail: start the fit from a small one
         start_p = dataclasses.replace(p0, tail_fraction=0.02, tail_rate=1.0, tail_sigma=0.5)
@@ -661,6 +684,12 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         v = param_value(p0, k)
         held[k] = {"value": v, "prior": prior_range(k, v), "reason": held_why.get(k, "held"),
                    "identify_with": IDENTIFIED_BY[k]}  # fmt: skip
+    if not measured_dead:
+        held["dead_fraction"] = {"value": base.pixel.dead_fraction,
+                                 "prior": [0.0, max(DEAD_PRIOR, base.pixel.dead_fraction)],
+                                 "reason": "dead pixels show only where every live pixel fires",
+                                 "identify_with": "a dim recording where pixels fire both "
+                                 "polarities (~0.1-1 lux, 10 s)"}  # fmt: skip
     if not measured_R:
         held["refractory"] = {"value": R, "prior": [0.5 * R, 2.0 * R],
                               "reason": "too few short intervals to measure it",
@@ -670,7 +699,7 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
     for rec, pop, (m_on, m_off, mean_on, mean_off, _), (f_on, f_off, e_on, e_off) in zip(
         recs, pops, meas, model.predict(pixel, bounds)[0], strict=True
     ):
-        g = goodness_of(rec, pop, ~hot_v, hot_mask, hot_rate)
+        g = goodness_of(rec, pop, ~hot_v, hot_mask, hot_rate, dead)
         g.update({
             "tail_on_max_abs": float(np.max(np.abs(f_on - m_on))),
             "tail_off_max_abs": float(np.max(np.abs(f_off - m_off))),
@@ -688,12 +717,15 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         pixel,
         leak_max=HOT_MIN_HZ,  # pixels above it are listed as hot pixels
         hot_fraction=len(hot) / n_pix,
+        dead_fraction=float(dead.mean()) if measured_dead else base.pixel.dead_fraction,
         hot_rate=float(np.median([h[2] for h in hot])) if hot else base.pixel.hot_rate,
     )
     preset = dataclasses.replace(base, name=name, pixel=pixel, hot_pixels=hot, sensor_seed=0)
     fitted = {k: param_value(pixel, k) for k in free}
     if measured_R:
         fitted["refractory"] = R
+    if measured_dead:
+        fitted["dead_fraction"] = float(dead.mean())
     for k, v in goodness.items():
         if max(v["ks_on"], v["ks_off"]) > 0.05:
             warnings.append(f"{k}: the model fits this recording poorly (KS distance of the "
