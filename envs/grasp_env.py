@@ -49,6 +49,7 @@ from evgrasp.controllers.ik_controller import IKConfig, IKController
 from evgrasp.envs.cameras import camera_intrinsics, site_pose_world
 from evgrasp.envs.errors import EnvError, SceneError
 from evgrasp.envs.event_window import EventWindow, pool_factor
+from evgrasp.envs.gl_load_order import prepare_gl
 from evgrasp.envs.randomization import RandomizationRanges
 from evgrasp.envs.rendering import DepthFrame, SceneRenderer
 from evgrasp.envs.scene import (
@@ -380,6 +381,7 @@ class TransparentCubeGraspEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._view is None:
+            prepare_gl()  # before the first GL context: see gl_load_order
             self._view = mujoco.Renderer(self.model, 480, 640)
             self._cam = mujoco.MjvCamera()
             self._cam.lookat[:] = [0.0, 0.45, 0.15]

@@ -24,6 +24,7 @@ import numpy as np
 
 from evgrasp.envs.cameras import camera_intrinsics
 from evgrasp.envs.errors import SceneError
+from evgrasp.envs.gl_load_order import prepare_gl
 from evgrasp.envs.scene import TRANSPARENT_GROUP
 
 
@@ -77,6 +78,7 @@ class SceneRenderer:
             h, w = size
             if h > self.model.vis.global_.offheight or w > self.model.vis.global_.offwidth:
                 raise SceneError(f"render size {w}x{h} exceeds the model's offscreen buffer")
+            prepare_gl()  # before the first GL context: see gl_load_order
             self._renderers[size] = mujoco.Renderer(self.model, height=h, width=w)
         return self._renderers[size]
 
