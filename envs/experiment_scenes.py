@@ -18,6 +18,7 @@ from evgrasp.assets import asset_path
 from evgrasp.assets.models import compile_spec, world_spec
 from evgrasp.core import surface
 from evgrasp.envs.errors import SceneError
+from evgrasp.envs.gl_load_order import prepare_gl
 from evgrasp.envs.scene import TRANSPARENT_GROUP, SceneOptions, build_spec
 
 CAMERA_HEIGHT = 0.35
@@ -184,6 +185,7 @@ def geom_mask(model: mujoco.MjModel, data: mujoco.MjData, geom: str, camera: str
     gid = model.geom(geom).id
     cid = model.cam(camera).id
     w, h = (int(v) for v in model.cam_resolution[cid])
+    prepare_gl()  # before the first GL context: see gl_load_order
     r = mujoco.Renderer(model, h, w)
     try:
         r.enable_segmentation_rendering()

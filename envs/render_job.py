@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from evgrasp.core.files import write_png
+from evgrasp.envs.gl_load_order import prepare_gl
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import SceneOptions, build_scene, reset_home
 
@@ -53,6 +54,7 @@ def _external_view(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     cam = mujoco.MjvCamera()
     cam.lookat[:] = [0.0, 0.35, 0.2]
     cam.distance, cam.azimuth, cam.elevation = 1.6, 135.0, -25.0
+    prepare_gl()  # before the first GL context: see gl_load_order
     r = mujoco.Renderer(model, 480, 640)
     try:
         r.update_scene(data, cam)

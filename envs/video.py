@@ -24,6 +24,7 @@ import numpy as np
 
 from evgrasp.core.files import atomic_path
 from evgrasp.envs.cameras import camera_intrinsics, camera_pose_world
+from evgrasp.envs.gl_load_order import prepare_gl
 
 PANEL = (300, 400)
 """Panel size (H, W) in [px]."""
@@ -72,6 +73,7 @@ class EpisodeVideo:
         quality = model.vis.quality
         samples, quality.offsamples = quality.offsamples, 0
         try:
+            prepare_gl()  # before the first GL context: see gl_load_order
             self._renderer = mujoco.Renderer(model, h, w)
         finally:
             quality.offsamples = samples
