@@ -6,6 +6,7 @@ Each target prints one JSON object with ``--json``; ratios are measured in the s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import subprocess
 import sys
 import time
@@ -50,7 +51,7 @@ def bench_emulator(args: argparse.Namespace) -> dict:
     times = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        counts = em.accumulate_static(radiance, 20.0)
+        counts = em.accumulate_static(radiance, 20.0)  # cheap at any size: not scaled
         times.append(time.perf_counter() - t0)
     static_s = float(np.median(times))
     out["static_20s_vga_s"] = static_s
@@ -59,13 +60,12 @@ def bench_emulator(args: argparse.Namespace) -> dict:
     # 2. Reference path on a crop at equal statistics, scaled per pixel-second.
     crop = (slice(200, 248), slice(280, 344))
     lam = em.photocurrent(radiance)[crop]
-    sub = em.sensor
-    from evgrasp.perception.events.pixel import SensorInstance
-
-    sensor = SensorInstance(
-        *(getattr(sub, f)[crop] for f in ("theta_on", "theta_off", "gain", "leak", "hot"))
+    # Every per-pixel field of the sensor, cropped (whatever fields the pixel model has).
+    fields = dataclasses.fields(em.sensor)
+    sensor = dataclasses.replace(
+        em.sensor, **{f.name: getattr(em.sensor, f.name)[crop] for f in fields}
     )
-    dt, dur = em.preset.pixel.refractory / 2, 2.0
+    dt, dur = em.preset.pixel.refractory / 2, args.reference_seconds
     t0 = time.perf_counter()
     ref = simulate_reference(
         lambda t: lam, 0.0, dur, dt, sensor, em.preset.pixel, np.random.default_rng(1)

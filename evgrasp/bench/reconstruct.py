@@ -1,5 +1,6 @@
 """``evgrasp bench reconstruct``: seconds to reconstruct a 10 s static recording (events in,
-image out: counting, motion check, estimator), VGA (``evk1-vga``) and HD (``prophesee-hd``)."""
+image out: counting, motion check, estimator), VGA (``evk1-vga``) and HD (``prophesee-hd``);
+``--reconstruct-seconds`` sets the recording's length."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def bench_reconstruct(args: argparse.Namespace) -> dict:
         card = _card(preset.height, preset.width)
         em = EventEmulator(preset, scene_lux=lux, seed=0)
         em.reset(card)
-        events = np.concatenate(list(em.static(card, 10.0)))
+        events = np.concatenate(list(em.static(card, args.reconstruct_seconds)))
         reconstruct(events[:100_000], preset, lux=lux)  # warm caches
         best = float("inf")
         for _ in range(args.repeat):
