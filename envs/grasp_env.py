@@ -15,9 +15,11 @@ Events (``obs_mode="events"``): after each step the wrist event camera's window 
 events of the last ``window_s`` seconds (whole steps). A step in which nothing in the scene
 moved (every qpos within 1e-5 of the last render) is integrated by the emulator's fast static
 path on the last rendered radiance; a step with motion renders the radiance once at its end and
-runs the signal path over the step (event times interpolated within it). Depth is re-rendered
-only after motion; its noise is drawn every step. Counts are sum-pooled from the 640x480 sensor to
-``event_size``; depth is rendered directly at ``depth_size`` (a scaled D435 field of view).
+runs the signal path over the step (event times interpolated within it), counts only
+(:meth:`~evgrasp.perception.events.EventEmulator.step_pixels`: the window needs no event
+list). Depth is re-rendered only after motion; its noise is drawn every step. Counts are
+sum-pooled from the 640x480 sensor to ``event_size``; depth is rendered directly at
+``depth_size`` (a scaled D435 field of view).
 
 Gymnasium MuJoCo conventions: ``env.unwrapped.model`` / ``.data`` (the compiled scene and its
 state), ``.dt`` and ``.frame_skip``. Events at a pooled ``event_size`` while nothing moves:
