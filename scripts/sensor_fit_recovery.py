@@ -86,6 +86,11 @@ def truth_values(p) -> dict:
     }
 
 
+def recovery_keys(rows: list[dict]) -> list[str]:
+    """Parameters fitted for at least one camera (the others were held for all)."""
+    return sorted({k for r in rows for k in r["rel_errors"]})
+
+
 def evgrasp(*args: str, cwd: Path) -> dict:
     proc = subprocess.run([sys.executable, "-m", "evgrasp.cli", *args, "--json", "--quiet"],
                           capture_output=True, text=True, cwd=cwd)  # fmt: skip
@@ -124,7 +129,7 @@ def main() -> None:
                           "--sensor-lux", "--base-preset", str(d / "base.toml"),
                           "--out", str(out), cwd=d)  # fmt: skip
             truth = truth_values(cam.pixel)
-            errors = {k: v / truth[k] - 1 for k, v in fit["fitted"].items()}
+            errors = {k: v / truth[k] - 1 for k, v in fit["fitted"].items() if k in truth}
             true_hot = {(int(x), int(y)) for y, x in zip(*np.nonzero(em.sensor.hot), strict=True)}
             from evgrasp.perception.events import load_preset
 
@@ -159,7 +164,8 @@ def main() -> None:
     summary = {
         "presets": rows,
         "max_abs_rel_error": {
-            k: max(abs(r["rel_errors"][k]) for r in rows) for k in rows[0]["rel_errors"]
+            k: max(abs(r["rel_errors"][k]) for r in rows if k in r["rel_errors"])
+            for k in recovery_keys(rows)
         },
         "min_hot_recall": min(r["hot_recall"] for r in rows),
         "all_within_interval": all(all(r["within_interval"].values()) for r in rows),

@@ -166,6 +166,7 @@ def cmd_check(args: argparse.Namespace) -> dict:
         compare,
         predict,
         predict_interval,
+        sampling_margin,
         summary,
     )
 
@@ -186,10 +187,13 @@ def cmd_check(args: argparse.Namespace) -> dict:
     predicted = predict(preset, s_lux, stats.duration_s, seed=args.seed)
     model, interval = predict_interval(preset, fit_table(args.preset), s_lux, stats.duration_s,
                                        seed=args.seed)  # fmt: skip
-    within = {k: bool(interval[k][0] <= measured[k] <= interval[k][1]) for k in INTERVAL_STATS}
+    margin = sampling_margin(measured, stats.counts)
+    within = {k: bool(interval[k][0] - margin[k] <= measured[k] <= interval[k][1] + margin[k])
+              for k in INTERVAL_STATS}  # fmt: skip
     out = {"preset": preset.name, "recording": path, "sensor_lux": s_lux,
            "duration_s": stats.duration_s, "predicted": predicted, "measured": measured,
-           "predicted_interval": interval, "within_interval": within, "model_estimate": model,
+           "predicted_interval": interval, "within_interval": within,
+           "measured_margin": margin, "model_estimate": model,
            "errors": compare(predicted, measured), "warnings": warnings}  # fmt: skip
     for w in warnings:
         log(f"sensor check: warning: {w}")

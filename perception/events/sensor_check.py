@@ -177,3 +177,20 @@ def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duratio
         lo, hi = np.percentile(v, [5, 95])
         interval[k] = [float(min(lo, best[k])), float(max(hi, best[k]))]
     return best, interval
+
+
+def sampling_margin(measured: dict, counts: np.ndarray) -> dict:
+    """The measured statistics' own 90 % sampling error (what ``within_interval`` allows
+    beyond the prediction interval): binomial for the fractions (over the pixels, over the
+    events), Poisson over the events for the mean rate. ``counts``: (2, H, W)."""
+    n_pix = max(counts[0].size, 1)
+    n_ev = max(int(counts.sum()), 1)
+
+    def binom(p: float, n: int) -> float:
+        return 1.645 * float(np.sqrt(max(p * (1 - p), 1.0 / n) / n))
+
+    return {
+        "mean_rate_hz": 1.645 * measured["mean_rate_hz"] / np.sqrt(n_ev),
+        "active_fraction": binom(measured["active_fraction"], n_pix),
+        "on_fraction": binom(measured["on_fraction"], n_ev),
+    }

@@ -289,9 +289,10 @@ def refractory(recs: list[Recording], base: float) -> tuple[float, bool]:
 
 
 def leak_dominated(r: Recording) -> bool:
-    """A lit recording whose events are nearly all ON (the leak, not noise, fires them)."""
+    """A lit recording where the leak fires a large share of the events: ON at least twice
+    OFF (noise alone gives ON / OFF ~ theta_off / theta_on, 1.3 on Gen3 sensors)."""
     on, off = (float(c.sum()) for c in r.stats.counts)
-    return r.sensor_lux > 0 and on > 0 and off <= 0.1 * on
+    return r.sensor_lux > 0 and on > 0 and off <= 0.5 * on
 
 
 def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str], dict[str, str]]:
