@@ -11,11 +11,12 @@ initialisers crash with SIGSEGV (in ``llvm::DenseMap``, from ``PassBuilder.cpp``
 triton 3.8.0 and Mesa's libLLVM-15). Loaded first, libtriton binds to itself, and since Python
 loads it ``RTLD_LOCAL`` Mesa's later libLLVM never sees it: both then work.
 
-:func:`prepare_gl` therefore loads ``libtriton.so`` (a plain ``dlopen``, ~0.3 s once for the
-500 MB library, no Python import of triton) before evgrasp creates its first GL context. It
-does nothing when triton is not installed, when it is already loaded, or when a libLLVM is
-already mapped (someone made a GL context before evgrasp: loading libtriton now is the very
-crash, so it is left to whoever imports it). ``EVGRASP_PRELOAD_TRITON=0`` switches it off.
+:func:`prepare_gl` therefore loads ``libtriton.so`` before evgrasp creates its first GL context: a
+plain ``dlopen`` of the 500 MB library (no Python import of triton), ~0.3 s and 17 MiB of private
+memory, once. It does nothing when triton is not installed, when it is already loaded, or when a
+libLLVM is already mapped (someone made a GL context before evgrasp: loading libtriton now is
+the very crash, so it is left to whoever imports it). ``EVGRASP_PRELOAD_TRITON=0`` switches it
+off.
 """
 
 from __future__ import annotations
