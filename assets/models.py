@@ -1,7 +1,14 @@
 """Load the MJCF models. ``scene.xml`` is the complete world (it includes ``ur5e.xml``, which
-attaches ``gripper.xml`` at its flange), composed by MuJoCo itself (``<include>``,
-``<attach>``), so ``mujoco.MjModel.from_xml_path("assets/ur5e/scene.xml")`` and the viewer load
-the same world that evgrasp simulates, with UR's unprefixed names.
+includes the gripper's fragments ``gripper_body.xml`` at its flange and ``gripper_defs.xml``;
+``gripper.xml`` is the gripper alone, from the same fragments), composed by MuJoCo's own
+``<include>``, so ``mujoco.MjModel.from_xml_path("assets/ur5e/scene.xml")`` and the viewer load
+the same world that evgrasp simulates, with UR's unprefixed names, from any working directory,
+without a warning, and ``mj_saveLastXML`` writes it back whole.
+
+Why ``<include>`` and not ``<attach>``: an attached model needs a name prefix (an empty one
+keeps the names but makes MuJoCo warn that saving may break, and the warning lands in
+``MUJOCO_LOG.TXT``), and in MuJoCo 4.1 the ``<model file>`` of an included file is resolved
+against a doubled directory when the top file is opened by a relative path.
 
 The world frame is the UR5e controller base frame (the arm's ``base`` at the world origin).
 :func:`arm_model` is the real-arm backend's kinematic model; :func:`world_model` (no cube) is
@@ -19,25 +26,19 @@ import mujoco
 
 from evgrasp.assets import asset_path
 
-_EMPTY_PREFIX = "Attaching a spec with an empty prefix"
-
 
 @contextlib.contextmanager
-def _expected_warnings() -> Iterator[None]:
-    """Silence MuJoCo's notice about the empty attach prefix (it only concerns saving the
-    composed model back to XML, which evgrasp never does); pass any other warning on, and keep
-    MuJoCo from writing MUJOCO_LOG.TXT into the working directory."""
+def _python_warnings() -> Iterator[None]:
+    """MuJoCo's warnings (none are expected from these models) as Python warnings, so that
+    MuJoCo's default handler never writes ``MUJOCO_LOG.TXT`` into the working directory."""
     previous = mujoco.get_mju_user_warning()
 
     def handler(message: str) -> None:
-        if not message.startswith(_EMPTY_PREFIX):
-            warnings.warn(f"MuJoCo: {message}", stacklevel=2)
+        warnings.warn(f"MuJoCo: {message}", stacklevel=2)
 
     mujoco.set_mju_user_warning(handler)
     try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=_EMPTY_PREFIX)
-            yield
+        yield
     finally:
         mujoco.set_mju_user_warning(previous)
 
@@ -45,7 +46,7 @@ def _expected_warnings() -> Iterator[None]:
 def world_spec(robot: bool = True) -> mujoco.MjSpec:
     """The complete world of ``scene.xml`` (arm, gripper, cameras, sponge, cube), editable;
     with ``robot=False`` the arm's subtree (and its actuators and home keyframe) removed."""
-    with _expected_warnings():
+    with _python_warnings():
         spec = mujoco.MjSpec.from_file(str(asset_path("ur5e", "scene.xml")))
     if not robot:
         spec.delete(spec.body("base"))
@@ -55,8 +56,8 @@ def world_spec(robot: bool = True) -> mujoco.MjSpec:
 
 
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
-    """``spec.compile()`` without the expected attach notice."""
-    with _expected_warnings():
+    """``spec.compile()``, MuJoCo's warnings raised as Python warnings (no log file)."""
+    with _python_warnings():
         return spec.compile()
 
 
@@ -72,5 +73,5 @@ def world_model(include_cube: bool = True) -> mujoco.MjModel:
 def arm_model() -> mujoco.MjModel:
     """The UR5e with its gripper and cameras alone (``ur5e.xml``): sites ``flange`` and
     ``tcp`` for forward kinematics."""
-    with _expected_warnings():
+    with _python_warnings():
         return mujoco.MjModel.from_xml_path(str(asset_path("ur5e", "ur5e.xml")))

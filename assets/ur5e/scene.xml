@@ -1,7 +1,7 @@
 <!--
   evgrasp grasp scene: a table, a black sponge, a transparent acrylic cube, lights and the overhead
   camera mount, and the arm: the complete world (open it in the MuJoCo viewer). World frame = the
-  UR5e's controller base frame: ur5e.xml (which attaches gripper.xml at its flange) is included
+  UR5e's controller base frame: ur5e.xml (which mounts the gripper at its flange) is included
   with its `base` at the world origin, the `robot_mount` site on the table top.
   evgrasp.envs.scene.build_scene() applies the scene options (cube, lights, camera mount) to it.
 

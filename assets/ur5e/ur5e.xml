@@ -41,7 +41,6 @@
   </default>
 
   <asset>
-    <model name="gripper" file="gripper.xml"/>
     <material name="ur_blue" rgba="0.49 0.68 0.8 1" specular="0.5" shininess="0.3"/>
     <material name="ur_gray" rgba="0.75 0.75 0.75 1" specular="0.5" shininess="0.3"/>
     <material name="ur_black" rgba="0.05 0.05 0.05 1" specular="0.2" shininess="0.2"/>
@@ -110,9 +109,9 @@
                         pos="0 0 0.078"/>
                   <!-- UR tool0: z out of the tool flange. -->
                   <site name="flange" pos="0 0 0.0996"/>
-                  <!-- The gripper (and its camera bracket), attached at the flange. -->
+                  <!-- The gripper (and its camera bracket), mounted at the flange: gripper_body.xml. -->
                   <frame name="tool_mount" pos="0 0 0.0996">
-                    <attach model="gripper" body="gripper_base" prefix=""/>
+                    <include file="gripper_body.xml"/>
                   </frame>
                 </body>
               </body>
@@ -136,6 +135,9 @@
     <position name="wrist_2" class="size1" joint="wrist_2_joint"/>
     <position name="wrist_3" class="size1" joint="wrist_3_joint"/>
   </actuator>
+
+  <!-- The gripper's defaults, materials, contact exclusions, coupling and actuator. -->
+  <include file="gripper_defs.xml"/>
 
   <!-- The one home keyframe: the arm's six joints and servos (MuJoCo fills the rest of a
        larger model, e.g. the scene's cube, from its defaults; the gripper is open). -->
