@@ -18,6 +18,7 @@ from evgrasp.core.files import log, print_json
 COMMANDS: tuple[str, ...] = (
     "demo",
     "render",
+    "view",
     "emulate",
     "events",
     "experiment",
@@ -35,6 +36,18 @@ COMMANDS: tuple[str, ...] = (
 registering, so ``evgrasp --help`` loads no MuJoCo, mink or OpenCV."""
 
 
+class _Version(argparse.Action):
+    """``--version``: ``evgrasp X.Y.Z`` and a newline on stdout, then exit 0 (printed here,
+    not by argparse's ``version`` action, so the line ending never depends on its formatter)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"evgrasp {evgrasp.__version__}", flush=True)
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
@@ -42,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="evgrasp",
         description="Event-camera static perception and transparent-object grasping with a UR5e.",
     )
-    parser.add_argument("--version", action="version", version=f"evgrasp {evgrasp.__version__}")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
