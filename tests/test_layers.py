@@ -53,6 +53,33 @@ def test_import_contract_holds_and_catches_a_back_edge(tmp_path) -> None:
     assert bad.returncode != 0 and "evgrasp.controllers is not allowed to import" in bad.stdout
 
 
+def _readme_test_command() -> str:
+    """The command between the README's test-command markers (as .ci/run reads it)."""
+    text = (ROOT / "README.md").read_text()
+    block = text.split("<!-- test-command:begin -->")[1].split("<!-- test-command:end -->")[0]
+    return " ".join(line for line in block.splitlines() if line and not line.startswith("```"))
+
+
+def test_readme_test_command_checks_the_contract_in_any_install(tmp_path) -> None:
+    """In an editable install ``evgrasp`` resolves to the checkout's ``evgrasp/`` folder, which
+    lacks the mapped subpackages, so ``lint-imports`` on it fails; the README's command leaves
+    the contract to this module's staged check, which passes either way (.ci/run runs the
+    command in a regular install and this module again in an editable one)."""
+    pytest.importorskip("importlinter")
+    cmd = _readme_test_command()
+    assert cmd.startswith('pip install ".[test]" && ') and 'pytest -m "not slow"' in cmd
+    assert "lint-imports" not in cmd  # it would read whichever evgrasp the folder resolves to
+    # The checkout as an editable install presents it: the contract cannot be checked on it.
+    checkout = _lint_imports(ROOT)
+    assert checkout.returncode != 0 and "Missing layer 'evgrasp.envs'" in checkout.stdout
+    # The command's pytest run includes the staged check.
+    collected = subprocess.run(
+        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "not slow",
+         "-p", "no:cacheprovider", str(Path(__file__))],
+        capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
+    assert "test_import_contract_holds_and_catches_a_back_edge" in collected.stdout
+
+
 def _modules_of(layer: str) -> list[str]:
     import importlib
     import pkgutil
