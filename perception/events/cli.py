@@ -51,7 +51,11 @@ def load_surface_png(path: str, width: int, height: int, linear: bool = False) -
 
 
 def cmd_emulate(args: argparse.Namespace) -> dict:
+    """Emulate ``args.image`` for ``args.duration`` [s] under ``args.lux`` [lux on the print];
+    the result names the sensor-plane lux of paper white (what a white PNG prints as) and of an
+    ideal white, and which one the picture's white is (``picture_white``)."""
     from evgrasp.core.progress import Progress
+    from evgrasp.core.surface import PAPER_WHITE
     from evgrasp.perception.events.emulator import EventEmulator
     from evgrasp.perception.events.npz import write_npz_stream
     from evgrasp.perception.events.preset_file import get_preset
@@ -90,7 +94,12 @@ def cmd_emulate(args: argparse.Namespace) -> dict:
         "on_fraction": stats["on"] / n if n else 0.0,
         "lux": float(args.lux),
         "linear": bool(args.linear),
-        "sensor_lux_white": preset.optics.sensor_lux(args.lux),
+        # Sensor-plane illuminance [lux] of white paper (the print of the picture's white,
+        # reflectance PAPER_WHITE) and of an ideal white diffuser (reflectance 1) under --lux;
+        # with --linear the picture's value 1 is the ideal white.
+        "sensor_lux_paper_white": preset.optics.sensor_lux(args.lux) * PAPER_WHITE,
+        "sensor_lux_ideal_white": preset.optics.sensor_lux(args.lux),
+        "picture_white": "ideal" if args.linear else "paper",
         "preset": preset.name,
         "seed": args.seed,
         "out": str(out),
