@@ -4,8 +4,9 @@
   local copy of the scene whose arm follows the robot's measured joints (for ``evgrasp
   ursim`` rehearsals and dry runs: same scene seed as the emulator).
 - :class:`FileEventSource`: replays a recording of the static scene (the I/O formats).
-- :func:`prophesee_source` / :func:`realsense_source`: live cameras, when their SDK is
-  importable; a clear :class:`ControllerError` otherwise.
+- :func:`prophesee_source`: a live Prophesee camera, when its SDK is importable; a clear
+  :class:`ControllerError` otherwise. (iniVation event and RealSense depth cameras:
+  :mod:`evgrasp.controllers.inivation`, :mod:`evgrasp.controllers.realsense`.)
 """
 
 from __future__ import annotations
@@ -141,32 +142,3 @@ class PropheseeEventSource:
         if reader.is_alive():
             raise ControllerError("the Prophesee camera did not deliver the window in time")
         return counts
-
-
-def realsense_source(robot):
-    """A RealSense depth camera through ``pyrealsense2``."""
-    try:
-        import pyrealsense2 as rs
-    except ImportError as exc:
-        raise ControllerError(
-            '[camera.depth] source = "realsense" needs pyrealsense2, which is not installed; '
-            'use source = "none"'
-        ) from exc
-    return RealSenseDepthSource(rs)
-
-
-class RealSenseDepthSource:
-    """Depth in [m] from a RealSense (aligned to its own depth stream, 848x480 z16)."""
-
-    def __init__(self, rs) -> None:
-        self.rs = rs
-        self.pipe = rs.pipeline()
-        cfg = rs.config()
-        cfg.enable_stream(rs.stream.depth, 848, 480, rs.format.z16, 30)
-        profile = self.pipe.start(cfg)
-        self.scale = profile.get_device().first_depth_sensor().get_depth_scale()
-
-    def depth(self) -> np.ndarray:
-        frames = self.pipe.wait_for_frames(2000)
-        z = np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float32)
-        return z * np.float32(self.scale)

@@ -32,8 +32,9 @@ key                            default                range / choices
 [gripper] host                 [robot] host           IP address or host name
 [gripper] port                 63352                  [1, 65535]
 [gripper] timeout_s            2.0                    (0, 30] s
-[camera.event] source          "emulated"             "emulated", "file", "prophesee"
+[camera.event] source          "emulated"             "emulated", "file", "prophesee", "inivation"
 [camera.event] path            ""                     an existing file (source = "file")
+[camera.event] serial          "" (first camera)      1-32 letters, digits, "_", "-" (inivation)
 [camera.event] window_s        2.0                    (0, 60] s
 [camera.depth] source          "emulated"             "emulated", "realsense", "none"
 [calibration] file             "" (model truth)       an existing OpenCV YAML file
@@ -73,6 +74,8 @@ class EventCameraConfig:
     source: str = "emulated"
     path: str = ""
     window_s: float = 2.0
+    serial: str = ""
+    """Serial number of the iniVation camera to open (empty: the first one found)."""
 
 
 @dataclass(frozen=True)
@@ -97,7 +100,7 @@ class RunConfig:
 CHOICES = {
     ("robot", "backend"): ("sim", "ur_rtde"),
     ("gripper", "backend"): ("sim", "robotiq_socket", "none"),
-    ("camera.event", "source"): ("emulated", "file", "prophesee"),
+    ("camera.event", "source"): ("emulated", "file", "prophesee", "inivation"),
     ("camera.depth", "source"): ("emulated", "realsense", "none"),
 }
 
@@ -144,6 +147,8 @@ RANGES: dict[tuple[str, str], Range] = {
 """The range of every numeric key (the table in the module docstring)."""
 
 _HOST = re.compile(r"^[A-Za-z0-9._:-]{1,253}$")
+_SERIAL = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+"""A camera serial number (iniVation's are like ``DXA00093``)."""
 
 
 def _num(v) -> str:
@@ -195,6 +200,10 @@ def _typed(section: str, key: str, value, default):
         raise ConfigError(f"{where} = {value!r}; choose one of {', '.join(allowed)}")
     if key == "host" and not _HOST.match(value):
         raise ConfigError(f"{where} = {value!r} is not an IP address or host name")
+    if key == "serial" and not _SERIAL.match(value):
+        raise ConfigError(
+            f'{where} = {value!r} is not a serial number (1-32 letters, digits, "_" or "-")'
+        )
     return value
 
 
@@ -237,6 +246,8 @@ def parse_config(raw: dict, path: str = "") -> RunConfig:
     event = EventCameraConfig(**_section(raw, "camera.event", _defaults(EventCameraConfig)))
     if event.source == "file" and not event.path:
         raise ConfigError('[camera.event] path is required with source = "file"')
+    if event.serial and event.source != "inivation":
+        raise ConfigError('[camera.event] serial is only for source = "inivation"')
     depth = DepthCameraConfig(**_section(raw, "camera.depth", _defaults(DepthCameraConfig)))
     calib = _section(raw, "calibration", {"file": ""}).get("file", "")
     seed = _section(raw, "scene", {"seed": 0}).get("seed", 0)

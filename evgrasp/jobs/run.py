@@ -97,12 +97,18 @@ def _sources(cfg: RunConfig, robot, twin, in_twin: bool):
         events = sensors.TwinEventSource(robot, twin, seed=cfg.seed)
     elif ev.source == "file":
         events = sensors.FileEventSource(robot, ev.path)
+    elif ev.source == "inivation":
+        from evgrasp.controllers.inivation import inivation_source
+
+        events = inivation_source(robot, ev.serial)
     else:
         events = sensors.prophesee_source(robot)
     if cfg.depth.source == "emulated":
         depth = sensors.TwinDepthSource(robot, twin, seed=cfg.seed)
     elif cfg.depth.source == "realsense":
-        depth = sensors.realsense_source(robot)
+        from evgrasp.controllers.realsense import realsense_source
+
+        depth = realsense_source()
     else:
         depth = None
     return events, depth
