@@ -53,6 +53,16 @@ def test_view_object_choices_come_from_one_list(tmp_path: Path) -> None:
         assert kind in out.stderr
 
 
+@pytest.mark.parametrize(("flag", "value"), [("--window", "-1"), ("--duration", "nan")])
+def test_view_bad_numbers_are_one_line_exit_2(tmp_path: Path, flag: str, value: str) -> None:
+    out = _view(tmp_path, os.environ.copy(), flag, value)
+    assert out.returncode == 2 and out.stderr.strip().splitlines() == [
+        f"evgrasp: error: {flag} must be "
+        + ("in [0, 60] s" if flag == "--window" else ">= 0 s")
+        + f", got {float(value)}"
+    ]
+
+
 def test_event_overlay_is_the_count_picture() -> None:
     counts = np.zeros((2, 480, 640), np.int32)
     counts[0, :, :320] = 5  # left half fired

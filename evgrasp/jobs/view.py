@@ -88,6 +88,8 @@ def cmd_view(args: argparse.Namespace) -> None:
         raise UsageError(f"--object {args.object!r}; choose one of {', '.join(OBJECT_KINDS)}")
     if not (np.isfinite(args.window) and 0 <= args.window <= 60):
         raise UsageError(f"--window must be in [0, 60] s, got {args.window}")
+    if not (np.isfinite(args.duration) and args.duration >= 0):
+        raise UsageError(f"--duration must be >= 0 s, got {args.duration}")
     check_display()
     import mujoco
 
