@@ -28,7 +28,8 @@ OBJECT_KINDS: tuple[str, ...] = ("cube",)
 """What ``--object`` accepts (the one list: the CLI's choices come from here)."""
 
 OVERLAY_WIDTH = 320
-"""Width of the event image in the viewer's corner [px] (height from the sensor's aspect)."""
+"""Largest width of the event image in the viewer's corner [px] (at most half the scene's
+viewport; height from the sensor's aspect)."""
 
 
 def check_display() -> None:
@@ -100,7 +101,7 @@ def cmd_view(args: argparse.Namespace) -> None:
     from evgrasp.envs.world import SimScene
 
     scene = SimScene.random(args.seed)
-    overlay = event_overlay(_accumulate(scene, args.window, args.seed)) if args.window else None
+    counts = _accumulate(scene, args.window, args.seed) if args.window else None
     model, data = scene.model, scene.data
     before = set(threading.enumerate())
     try:
@@ -108,7 +109,8 @@ def cmd_view(args: argparse.Namespace) -> None:
     except RuntimeError as exc:  # macOS without mjpython
         raise UsageError(f"MuJoCo's viewer did not start: {exc}") from exc
     try:
-        _run_viewer(viewer, model, data, overlay, args.duration)
+        _look_at_sponge(viewer, model)
+        _run_viewer(viewer, model, data, counts, args.duration)
     finally:
         viewer.close()
         # Let the viewer's render thread tear its window down before the interpreter exits
@@ -117,22 +119,38 @@ def cmd_view(args: argparse.Namespace) -> None:
             thread.join(timeout=5.0)
 
 
-def _run_viewer(viewer, model, data, overlay: np.ndarray | None, duration_s: float) -> None:
+def _look_at_sponge(viewer, model) -> None:
+    """The viewer's free camera on the sponge, from beyond it, looking back at the arm."""
+    with viewer.lock():
+        viewer.cam.lookat[:] = model.body("sponge").pos
+        viewer.cam.distance, viewer.cam.azimuth, viewer.cam.elevation = 1.5, -90.0, -35.0
+
+
+def _run_viewer(viewer, model, data, counts: np.ndarray | None, duration_s: float) -> None:
     """Step the physics in real time until the window closes (or ``duration_s`` simulated
-    seconds pass, when positive), the event image in the lower right corner."""
+    seconds pass, when positive), the event image ``counts`` (2, H, W) in the lower right
+    corner of the scene, resized with the viewport."""
     import mujoco
 
+    overlay, shown_for = None, None
     start, sim0 = time.perf_counter(), data.time
     while viewer.is_running():
         if duration_s and data.time - sim0 >= duration_s:
             break
         with viewer.lock():
             mujoco.mj_step(model, data)
-        if overlay is not None:
-            v = viewer.viewport
-            if v is not None and v.width > overlay.shape[1] and v.height > overlay.shape[0]:
-                h, w = overlay.shape[:2]
-                viewer.set_images((mujoco.MjrRect(v.width - w - 10, 10, w, h), overlay))
+        v = viewer.viewport
+        if counts is not None and v is not None and (v.width, v.height) != shown_for:
+            shown_for = (v.width, v.height)
+            width = min(
+                OVERLAY_WIDTH, v.width // 2, (v.height // 2) * counts.shape[2] // counts.shape[1]
+            )
+            if width >= 32:
+                overlay = event_overlay(counts, width)
+                h = overlay.shape[0]
+                viewer.set_images(
+                    (mujoco.MjrRect(v.left + v.width - width - 8, v.bottom + 8, width, h), overlay)
+                )
         viewer.sync()
         lag = (data.time - sim0) - (time.perf_counter() - start)
         if lag > 0:
