@@ -76,7 +76,7 @@ def test_readme_test_command_checks_the_contract_in_any_install(tmp_path) -> Non
     collected = subprocess.run(
         [sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "not slow",
          "-p", "no:cacheprovider", str(Path(__file__))],
-        capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
+        capture_output=True, text=True, cwd=tmp_path, timeout=120)  # fmt: skip
     assert "test_import_contract_holds_and_catches_a_back_edge" in collected.stdout
 
 
