@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import reconstruct_video
+
 
 def register(sub) -> None:
     p = sub.add_parser("reconstruct", help="reflectance image from a static event recording")
@@ -29,10 +31,14 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
+    reconstruct_video.add_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> dict:
     from evgrasp.jobs.reconstruct import cmd_reconstruct
 
+    video = reconstruct_video.dispatch(args)
+    if video is not None:
+        return video
     return cmd_reconstruct(args)

@@ -1,0 +1,368 @@
+"""Videos to events: the frames of a video file or a folder of pictures, through the emulator.
+
+A video is a sequence of prints (sRGB picture values through
+:func:`evgrasp.core.surface.print_reflectance`, ``linear`` for linear reflectance), resized to
+the sensor by area averaging, as ``evgrasp emulate IMAGE`` reads one picture. Frame ``k`` is
+reached at ``static_s + k / fps`` [s]; before the first frame plays it is held still for
+``static_s`` (the static lead-in of a real recording).
+
+Between two frames the radiance is interpolated linearly (the photocurrent is affine in the
+image, so this is linear in photocurrent too) in sub-steps chosen from the change: no pixel's
+log photocurrent moves more than ``fraction`` of its smaller threshold per sub-step, the way
+ESIM (Rebecq et al. 2018) and v2e (Hu et al. 2021) bound the brightness change per sample.
+Within a sub-step the emulator's signal path interpolates the log level and times crossings
+inside it. A run of frames that do not change (log photocurrent within
+:data:`STILL_LOG_CHANGE`) goes through the emulator's static path, so a still video costs what
+a still picture costs and has its statistics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from evgrasp.perception.events.errors import EventError
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm")
+"""File suffixes read as a video container (OpenCV)."""
+FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")
+"""Picture suffixes of a folder of frames (read in name order)."""
+STILL_LOG_CHANGE = 1e-3
+"""Largest change of log photocurrent between frames counted as no change (the emulator's own
+criterion for a changed static scene)."""
+DEFAULT_FRACTION = 0.5
+"""Default largest log change per sub-step, as a fraction of the pixel's smaller threshold."""
+
+
+def is_video_input(path: str | Path) -> bool:
+    """True for a folder (of frames) or a file with a video suffix."""
+    p = Path(path)
+    return p.is_dir() or p.suffix.lower() in VIDEO_SUFFIXES
+
+
+@dataclass(frozen=True)
+class VideoSource:
+    """Where the frames come from.
+
+    Attributes:
+        path: The video file or folder.
+        fps: Frame rate [1/s] (given, or the container's).
+        n_frames: Number of frames (a container's count is its header's and may be estimated).
+        width: Frame width [px] (of the first frame).
+        height: Frame height [px].
+        files: The frame files of a folder, in name order (empty for a container).
+    """
+
+    path: Path
+    fps: float
+    n_frames: int
+    width: int
+    height: int
+    files: tuple[Path, ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        """Playing time of the frames [s]: from the first frame to the last."""
+        return max(self.n_frames - 1, 0) / self.fps
+
+    def raw_frames(self) -> Iterator[np.ndarray]:
+        """Picture values in [0, 1], float32, (H, W) gray or (H, W, 3) RGB, in order.
+
+        Raises :class:`EventError` for a frame that cannot be read or has another size."""
+        if self.files:
+            for f in self.files:
+                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+                if img is None:
+                    raise EventError(f"frame {f} is not a readable image file")
+                yield self._checked(_to_unit(img, f), f"frame {f.name}")
+            return
+        cap = cv2.VideoCapture(str(self.path))
+        try:
+            k = 0
+            while True:
+                ok, img = cap.read()
+                if not ok:
+                    break
+                yield self._checked(_to_unit(img, self.path), f"frame {k} of {self.path}")
+                k += 1
+        finally:
+            cap.release()
+        if k == 0:
+            raise EventError(f"video {str(self.path)!r} has no readable frames")
+
+    def _checked(self, img: np.ndarray, name: str) -> np.ndarray:
+        if img.shape[:2] != (self.height, self.width):
+            raise EventError(
+                f"{name} is {img.shape[1]}x{img.shape[0]}, the first frame "
+                f"{self.width}x{self.height}: frames must have one size"
+            )
+        return img
+
+
+def _to_unit(img: np.ndarray, where: Path) -> np.ndarray:
+    """uint8 / uint16 BGR(A) or gray pixels -> float32 values in [0, 1], RGB or gray."""
+    if img.dtype == np.uint8:
+        scale = 1.0 / 255.0
+    elif img.dtype == np.uint16:
+        scale = 1.0 / 65535.0
+    else:
+        raise EventError(f"{where}: unsupported pixel type {img.dtype}")
+    if img.ndim == 3:
+        img = img[..., :3][..., ::-1]
+        if img.shape[2] == 1:
+            img = img[..., 0]
+    return img.astype(np.float32) * np.float32(scale)
+
+
+def open_video(path: str | Path, fps: float | None = None) -> VideoSource:
+    """Open a video file (MP4 / AVI / ... through OpenCV) or a folder of PNG / JPEG frames.
+
+    ``fps`` [1/s] is required for a folder and overrides a container's rate. Reads the first
+    frame (its size is every frame's); raises :class:`EventError` with one line naming what is
+    wrong (missing, unreadable, empty, no frame rate)."""
+    p = Path(path)
+    if fps is not None and (not math.isfinite(fps) or fps <= 0):
+        raise EventError(f"--fps must be a positive number, got {fps}")
+    if not p.exists():
+        raise EventError(f"video {str(path)!r} does not exist")
+    if p.is_dir():
+        files = tuple(sorted(f for f in p.iterdir() if f.suffix.lower() in FRAME_SUFFIXES))
+        if not files:
+            raise EventError(f"{str(path)!r} has no PNG / JPEG frames")
+        if fps is None:
+            raise EventError(f"{str(path)!r} is a folder of frames: give its --fps")
+        first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+        if first is None:
+            raise EventError(f"frame {files[0]} is not a readable image file")
+        h, w = first.shape[:2]
+        return VideoSource(p, float(fps), len(files), w, h, files)
+    cap = cv2.VideoCapture(str(p))
+    try:
+        ok, first = cap.read() if cap.isOpened() else (False, None)
+        if not ok or first is None:
+            raise EventError(f"video {str(path)!r} is not a readable video file")
+        rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    finally:
+        cap.release()
+    if fps is None:
+        if not (math.isfinite(rate) and rate > 0):
+            raise EventError(f"video {str(path)!r} does not say its frame rate: give --fps")
+        fps = rate
+    h, w = first.shape[:2]
+    return VideoSource(p, float(fps), max(n, 1), w, h)
+
+
+class PrintFrames:
+    """Picture values -> print reflectance at the sensor's size, as ``emulate IMAGE`` reads.
+
+    One table per source decodes 8-bit values (sRGB decoding of a VGA frame by ``pow`` costs
+    more than emulating it). Gray or colour is decided by the first frame: a gray first frame
+    makes every frame gray (the channel mean)."""
+
+    def __init__(self, width: int, height: int, linear: bool = False) -> None:
+        from evgrasp.core.surface import print_reflectance
+
+        self.size = (width, height)
+        self.linear = linear
+        self._lut = print_reflectance(np.arange(256) / 255.0, linear=linear)
+        self._gray: bool | None = None
+        self.resized = False
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        """Reflectance, float32, (H, W) or (H, W, 3) at the sensor size."""
+        from evgrasp.core.surface import print_reflectance
+
+        if self._gray is None:
+            self._gray = values.ndim == 2 or bool(
+                np.allclose(values[..., 0], values[..., 1])
+                and np.allclose(values[..., 1], values[..., 2])
+            )
+        if values.ndim == 3 and self._gray:
+            values = values.mean(axis=2)
+        if not self._gray and values.ndim == 2:
+            values = np.repeat(values[..., None], 3, axis=2)
+        q = np.round(values * 255.0)
+        if np.array_equal(q, values * 255.0):  # 8-bit values: the table
+            rho = self._lut[q.astype(np.intp)]
+        else:
+            rho = print_reflectance(values, linear=self.linear)
+        if rho.shape[:2] != (self.size[1], self.size[0]):
+            self.resized = True
+            rho = cv2.resize(rho, self.size, interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(rho, dtype=np.float32)
+
+
+@dataclass
+class VideoStats:
+    """What :func:`emulate_frames` did.
+
+    Attributes:
+        frames: Frames read.
+        substeps: Signal-path sub-steps taken (all moving frames together).
+        still_frames: Frames that did not change (static path).
+        max_substeps: Most sub-steps of one frame interval.
+        duration_s: Emulated time [s] (static lead-in plus playing time).
+    """
+
+    frames: int = 0
+    substeps: int = 0
+    still_frames: int = 0
+    max_substeps: int = 0
+    duration_s: float = 0.0
+
+
+SUBSTEP_RULES = ("change", "deviation")
+"""How sub-steps are bounded (see :func:`ratio_limits`)."""
+
+
+def _chord_deviation(rho: np.ndarray) -> np.ndarray:
+    """Largest gap between ``log(1 + s (rho - 1))`` and its chord ``s log(rho)`` over s in
+    [0, 1] (radiance-linear vs log-linear over one sub-step of radiance ratio ``rho`` > 1)."""
+    lg = np.log(rho)
+    return np.log((rho - 1.0) / lg) - 1.0 + lg / (rho - 1.0)
+
+
+def ratio_limits(theta_min: np.ndarray, fraction: float, rule: str = "change") -> np.ndarray:
+    """Largest radiance ratio ``rho`` one sub-step may span, minus 1, per pixel (N,).
+
+    ``change``: the sub-step's log change ``log(rho)`` stays within ``fraction * theta``
+    (ESIM / v2e). ``deviation``: the log-linear path the emulator follows inside a sub-step
+    stays within ``fraction * theta`` of the radiance-linear one (``~ log(rho)^2 / 8``), so
+    every crossing is timed as on the radiance-linear path to that precision in level."""
+    if rule not in SUBSTEP_RULES:
+        raise EventError(f"sub-step rule must be one of {SUBSTEP_RULES}, got {rule!r}")
+    bound = fraction * np.asarray(theta_min, dtype=np.float64)
+    if rule == "change":
+        return np.expm1(bound)
+    lo, hi = np.full(bound.shape, 1.0 + 1e-9), np.exp(np.sqrt(8.0 * bound) * 2.0) + 1.0
+    for _ in range(60):  # bisection: the deviation grows with rho
+        mid = 0.5 * (lo + hi)
+        below = _chord_deviation(mid) <= bound
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return lo - 1.0
+
+
+def substep_count(log_a: np.ndarray, log_b: np.ndarray, limits: np.ndarray) -> int:
+    """Sub-steps between two frames' log photocurrents (flat (N,) arrays).
+
+    The sub-steps are equal in radiance, so the one at a pixel's darker end spans the largest
+    ratio, ``1 + (R - 1) / n`` with ``R = exp(|log_b - log_a|)``; ``n`` keeps it within
+    ``1 + limits`` (:func:`ratio_limits`) at every pixel."""
+    ratio = np.expm1(np.abs(log_b - log_a)) / limits
+    return max(1, math.ceil(float(np.max(ratio)) - 1e-9))
+
+
+class _HeldRates:
+    """Within one frame interval the sub-steps share the noise hazards of the frame's
+    photocurrent (what one emulator step over the whole interval uses): one evaluation of the
+    hazards per frame instead of one per sub-step. Installed on the emulator instance for the
+    sub-steps only, then removed."""
+
+    def __init__(self, emulator) -> None:
+        self.em = emulator
+        self.compute = emulator._rates
+        self.calls = 0
+
+    def __enter__(self):
+        return self
+
+    def hold(self, lam: np.ndarray) -> None:
+        held = self.compute(lam)
+        leak = self.em._leak
+
+        def rates(_lam):
+            self.calls += 1
+            self.em._leak = leak
+            return held
+
+        self.em._rates = rates
+
+    def __exit__(self, *exc) -> None:
+        self.em.__dict__.pop("_rates", None)
+
+
+def emulate_frames(
+    emulator,
+    frames: Iterator[np.ndarray],
+    fps: float,
+    *,
+    static_s: float = 0.0,
+    fraction: float = DEFAULT_FRACTION,
+    rule: str = "deviation",
+    stats: VideoStats | None = None,
+    on_time: Callable[[float], None] | None = None,
+) -> Iterator[np.ndarray]:
+    """Events of a video, as sorted chunks (an iterator; memory: one frame interval's events).
+
+    Args:
+        emulator: An :class:`~evgrasp.perception.events.emulator.EventEmulator` (its sensor
+            shape is the frames' shape); it starts at time 0, adapted to the first frame.
+        frames: Linear radiance frames (reflectance at the sensor size), (H, W) or (H, W, 3).
+        fps: Frame rate [1/s]: frame ``k`` is reached at ``static_s + k / fps`` [s].
+        static_s: Seconds the first frame is held still before the video plays.
+        fraction: Bound per sub-step, in units of the pixel's smaller threshold.
+        rule: ``change`` or ``deviation`` (:func:`ratio_limits`).
+        stats: Filled in as the frames go by.
+        on_time: Called with the emulated time [s] after each chunk (a progress bar).
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise EventError(f"fps must be positive, got {fps}")
+    if not (math.isfinite(static_s) and static_s >= 0):
+        raise EventError(f"static_s must be >= 0, got {static_s}")
+    if not (math.isfinite(fraction) and 0 < fraction <= 1):
+        raise EventError(f"fraction must be in (0, 1], got {fraction}")
+    stats = stats if stats is not None else VideoStats()
+    s = emulator.sensor
+    limits = ratio_limits(np.minimum(s.theta_on, s.theta_off).ravel(), fraction, rule)
+    it = iter(frames)
+    first = next(it, None)
+    if first is None:
+        raise EventError("the video has no frames")
+    stats.frames = 1
+    emulator.reset(first, 0.0)
+    prev, prev_log = first, np.log(emulator.photocurrent(first).ravel())
+    t_prev = 0.0
+    still_until = float(static_s)  # the first frame holds until here
+
+    def flush_still(image: np.ndarray) -> Iterator[np.ndarray]:
+        # A still run [emulator.t, still_until) through the static path.
+        if still_until > emulator.t + 1e-9:
+            for ev in emulator.static(image, still_until - emulator.t):
+                yield ev
+                if on_time:
+                    on_time(emulator.t)
+
+    for k, frame in enumerate(it, start=1):
+        stats.frames += 1
+        t_frame = static_s + k / fps
+        lam = emulator.photocurrent(frame).ravel()
+        cur_log = np.log(lam)
+        change = float(np.max(np.abs(cur_log - prev_log)))
+        if change <= STILL_LOG_CHANGE:
+            stats.still_frames += 1
+            still_until = t_frame
+            continue
+        yield from flush_still(prev)
+        t_prev = emulator.t
+        n = substep_count(prev_log, cur_log, limits)
+        stats.substeps += n
+        stats.max_substeps = max(stats.max_substeps, n)
+        with _HeldRates(emulator) as held:
+            if n > 1:
+                held.hold(lam)
+            for j in range(1, n + 1):
+                w = j / n
+                image = frame if j == n else (1.0 - w) * prev + w * frame
+                t = t_frame if j == n else t_prev + (t_frame - t_prev) * w
+                yield emulator.step(image.astype(np.float32, copy=False), t)
+                if on_time:
+                    on_time(emulator.t)
+        prev, prev_log, still_until = frame, cur_log, t_frame
+    yield from flush_still(prev)
+    stats.duration_s = emulator.t
