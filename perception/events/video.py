@@ -19,6 +19,7 @@ a still picture costs and has its statistics.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,6 +142,8 @@ def open_video(path: str | Path, fps: float | None = None) -> VideoSource:
             raise EventError(f"frame {files[0]} is not a readable image file")
         h, w = first.shape[:2]
         return VideoSource(p, float(fps), len(files), w, h, files)
+    # FFmpeg's own log lines would break the one-line error of a bad file.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     cap = cv2.VideoCapture(str(p))
     try:
         ok, first = cap.read() if cap.isOpened() else (False, None)
@@ -258,6 +261,20 @@ def substep_count(log_a: np.ndarray, log_b: np.ndarray, limits: np.ndarray) -> i
     return max(1, math.ceil(float(np.max(ratio)) - 1e-9))
 
 
+def _after(ev: np.ndarray, order: list[int]) -> np.ndarray:
+    """Events no earlier than the last one given out (``order[0]``, [us]).
+
+    The emulator's segmented refractory scan adds ``segment * 1e7`` to times in float64, so
+    a step with ~10^5 crossing pixels times them to ~0.5 ms (its ulp there) and a few fall
+    before the step's start; they are held at the last time given out (the chunks stay in
+    order for every writer)."""
+    if len(ev):
+        if ev["t"][0] < order[0]:
+            np.maximum(ev["t"], order[0], out=ev["t"])
+        order[0] = int(ev["t"][-1])
+    return ev
+
+
 class _HeldRates:
     """Within one frame interval the sub-steps share the noise hazards of the frame's
     photocurrent (what one emulator step over the whole interval uses): one evaluation of the
@@ -267,6 +284,7 @@ class _HeldRates:
     def __init__(self, emulator) -> None:
         self.em = emulator
         self.compute = emulator._rates
+        self._own = emulator.__dict__.get("_rates")  # an instance's own hook, kept
         self.calls = 0
 
     def __enter__(self):
@@ -284,7 +302,10 @@ class _HeldRates:
         self.em._rates = rates
 
     def __exit__(self, *exc) -> None:
-        self.em.__dict__.pop("_rates", None)
+        if self._own is None:
+            self.em.__dict__.pop("_rates", None)
+        else:
+            self.em._rates = self._own
 
 
 def emulate_frames(
@@ -320,6 +341,7 @@ def emulate_frames(
     stats = stats if stats is not None else VideoStats()
     s = emulator.sensor
     limits = ratio_limits(np.minimum(s.theta_on, s.theta_off).ravel(), fraction, rule)
+    order = [0]  # time [us] of the last event given out
     it = iter(frames)
     first = next(it, None)
     if first is None:
@@ -334,7 +356,7 @@ def emulate_frames(
         # A still run [emulator.t, still_until) through the static path.
         if still_until > emulator.t + 1e-9:
             for ev in emulator.static(image, still_until - emulator.t):
-                yield ev
+                yield _after(ev, order)
                 if on_time:
                     on_time(emulator.t)
 
@@ -360,7 +382,7 @@ def emulate_frames(
                 w = j / n
                 image = frame if j == n else (1.0 - w) * prev + w * frame
                 t = t_frame if j == n else t_prev + (t_frame - t_prev) * w
-                yield emulator.step(image.astype(np.float32, copy=False), t)
+                yield _after(emulator.step(image.astype(np.float32, copy=False), t), order)
                 if on_time:
                     on_time(emulator.t)
         prev, prev_log, still_until = frame, cur_log, t_frame

@@ -1,0 +1,194 @@
+"""``emulate VIDEO``: frames through the emulator (sub-steps, still runs, writers, bad input)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from evgrasp.perception.events import get_preset
+from evgrasp.perception.events.cli import load_surface_png
+from evgrasp.perception.events.emulator import EventEmulator
+from evgrasp.perception.events.errors import EventError
+from evgrasp.perception.events.io import read_events
+from evgrasp.perception.events.video import (
+    PrintFrames,
+    VideoStats,
+    _chord_deviation,
+    emulate_frames,
+    open_video,
+    ratio_limits,
+    substep_count,
+)
+
+
+def small_preset(w: int = 64, h: int = 48):
+    return get_preset("evk1-vga").with_(width=w, height=h, cx=w / 2, cy=h / 2, k1=0.0, k2=0.0)
+
+
+def texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """A smooth 8-bit picture (sRGB values)."""
+    img = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 3)
+    img = (img - img.min()) / (img.max() - img.min())
+    return np.round(255 * (0.1 + 0.8 * img)).astype(np.uint8)
+
+
+def run_cli(*args: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "evgrasp.cli", *args],
+        capture_output=True, text=True, timeout=600, cwd=cwd,
+    )  # fmt: skip
+
+
+def test_still_video_has_the_statistics_of_emulate_image(tmp_path) -> None:
+    preset = small_preset()
+    rng = np.random.default_rng(3)
+    pic = texture(rng, preset.height, preset.width)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(41):
+        cv2.imwrite(str(folder / f"f{k:03d}.png"), pic)
+    cv2.imwrite(str(tmp_path / "pic.png"), pic)
+    fps, duration = 20.0, 2.0  # 41 frames at 20 fps span 2 s
+    src = open_video(folder, fps)
+    assert src.duration_s == pytest.approx(duration)
+    to_print = PrintFrames(preset.width, preset.height)
+    em_v = EventEmulator(preset, scene_lux=30.0, seed=5)
+    stats = VideoStats()
+    ev_v = np.concatenate(
+        list(emulate_frames(em_v, (to_print(f) for f in src.raw_frames()), fps, stats=stats))
+    )
+    em_i = EventEmulator(preset, scene_lux=30.0, seed=5)
+    surface = load_surface_png(str(tmp_path / "pic.png"), preset.width, preset.height)
+    em_i.reset(surface)
+    ev_i = np.concatenate(list(em_i.static(surface, duration)))
+    assert stats.frames == 41 and stats.still_frames == 40 and stats.substeps == 0
+    assert stats.duration_s == pytest.approx(duration)
+    assert len(ev_i) > 1000
+    assert len(ev_v) == pytest.approx(len(ev_i), rel=0.05)
+    on_v, on_i = ev_v["p"].mean(), ev_i["p"].mean()
+    assert on_v == pytest.approx(on_i, abs=0.02)
+
+
+def test_signal_path_of_a_still_video_keeps_the_static_rates() -> None:
+    """Frames that differ by less than a threshold's thousandth run through the signal path
+    (one sub-step each); the noise and leak rates are still those of the static path."""
+    preset = small_preset()
+    rng = np.random.default_rng(4)
+    surface = PrintFrames(preset.width, preset.height)(texture(rng, 48, 64) / 255.0)
+    frames = [surface * (1.0 + 0.002 * (k % 2)) for k in range(201)]  # 2e-3 log change
+    em = EventEmulator(preset, scene_lux=30.0, seed=1, distortion=False)
+    stats = VideoStats()
+    n_moving = sum(len(e) for e in emulate_frames(em, iter(frames), 50.0, stats=stats))
+    assert stats.substeps == 200 and stats.still_frames == 0
+    em2 = EventEmulator(preset, scene_lux=30.0, seed=1, distortion=False)
+    em2.reset(surface)
+    n_still = int(em2.accumulate_static(surface, 4.0).sum())
+    assert n_moving == pytest.approx(n_still, rel=0.1)
+
+
+@pytest.mark.parametrize("rule", ["change", "deviation"])
+def test_substeps_bound_every_pixel(rule) -> None:
+    rng = np.random.default_rng(0)
+    theta = rng.uniform(0.15, 0.3, 500)
+    a = rng.normal(0, 1, 500)
+    b = a + rng.normal(0, 1.5, 500)
+    limits = ratio_limits(theta, 0.5, rule)
+    n = substep_count(a, b, limits)
+    worst = 1 + np.expm1(np.abs(b - a)) / n  # the darker end's sub-step ratio
+    measure = np.log(worst) if rule == "change" else _chord_deviation(worst)
+    assert np.all(measure <= 0.5 * theta + 1e-9)
+    if n > 1:  # one sub-step fewer breaks the bound somewhere
+        worse = 1 + np.expm1(np.abs(b - a)) / (n - 1)
+        m2 = np.log(worse) if rule == "change" else _chord_deviation(worse)
+        assert np.any(m2 > 0.5 * theta)
+
+
+def test_held_rates_are_installed_for_substeps_only() -> None:
+    """The sub-steps of a frame share one evaluation of the noise hazards (the emulator's
+    ``_rates`` hook): if the emulator's internals rename it, this fails."""
+    preset = small_preset()
+    rng = np.random.default_rng(2)
+    base = PrintFrames(64, 48)(texture(rng, 48, 64) / 255.0)
+    em = EventEmulator(preset, scene_lux=30.0, seed=0, distortion=False)
+    calls = {"n": 0}
+    original = em._rates
+
+    def counting(lam):
+        calls["n"] += 1
+        return original(lam)
+
+    em._rates = counting  # the held rates wrap this one
+    stats = VideoStats()
+    frames = [base, np.roll(base, 3, axis=1), np.roll(base, 6, axis=1)]
+    list(emulate_frames(em, iter(frames), 10.0, stats=stats))
+    assert stats.substeps > 4
+    # reset: 1; per moving frame: one held evaluation (n > 1) instead of one per sub-step.
+    assert calls["n"] == 1 + 2
+    assert "_rates" in em.__dict__  # our counting hook, restored after the sub-steps
+
+
+def test_moving_video_to_every_writer(tmp_path) -> None:
+    """CLI: a folder of VGA frames (slow brightness ramp) to EVT 2 and HDF5: same events."""
+    rng = np.random.default_rng(1)
+    pic = texture(rng, 480, 640).astype(np.float32)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(4):
+        cv2.imwrite(
+            str(folder / f"{k}.png"), np.clip(pic * (1 + 0.05 * k), 0, 255).astype(np.uint8)
+        )
+    results = []
+    for name in ("out.raw", "out.h5"):
+        proc = run_cli(
+            "emulate", str(folder), "--fps", "25", "--static", "0.2", "--lux", "30",
+            "--out", str(tmp_path / name), "--json", cwd=tmp_path,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert results[0]["events"] == results[1]["events"] > 1000
+    assert results[0]["duration_s"] == pytest.approx(0.2 + 3 / 25)
+    assert results[0]["substeps"] >= 3 and "emulate" in proc.stderr  # progress on stderr
+    a, _ = read_events(tmp_path / "out.raw")
+    b, _ = read_events(tmp_path / "out.h5")
+    assert np.array_equal(a["t"], b["t"]) and np.array_equal(a["x"], b["x"])
+
+
+def test_bad_video_input_is_one_line_and_writes_nothing(tmp_path) -> None:
+    (tmp_path / "bad.mp4").write_bytes(b"not a video at all" * 100)
+    sizes = tmp_path / "sizes"
+    sizes.mkdir()
+    cv2.imwrite(str(sizes / "a.png"), np.zeros((48, 64), np.uint8))
+    cv2.imwrite(str(sizes / "b.png"), np.zeros((40, 64), np.uint8))
+    cases = [
+        (["emulate", "bad.mp4", "--fps", "25"], "not a readable video"),
+        (["emulate", "sizes", "--fps", "25"], "frames must have one size"),
+        (["emulate", "sizes"], "--fps"),
+    ]
+    for argv, needle in cases:
+        proc = run_cli(*argv, "--lux", "30", "--out", "out.npz", "--quiet", cwd=tmp_path)
+        assert proc.returncode == 2, proc.stderr
+        errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("evgrasp: error")]
+        assert len(errors) == 1 and needle in errors[0], proc.stderr
+        assert "Traceback" not in proc.stderr
+        assert not (tmp_path / "out.npz").exists()
+        assert not list(tmp_path.glob(".out.npz*"))
+
+
+def test_open_video_reads_an_mp4(tmp_path) -> None:
+    path = tmp_path / "clip.mp4"
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (64, 48))
+    for k in range(5):
+        wr.write(np.full((48, 64, 3), 40 * k, np.uint8))
+    wr.release()
+    src = open_video(path)
+    assert src.fps == pytest.approx(30.0) and (src.width, src.height) == (64, 48)
+    frames = list(src.raw_frames())
+    assert len(frames) == 5 and frames[0].ndim == 3
+    assert open_video(path, 50.0).fps == 50.0
+    with pytest.raises(EventError, match="does not exist"):
+        open_video(tmp_path / "missing.mp4")
