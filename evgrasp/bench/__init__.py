@@ -10,7 +10,7 @@ import argparse
 import importlib
 import json
 
-TARGETS = ("emulator", "io", "env", "dataset", "reconstruct", "demo", "sensor")
+TARGETS = ("emulator", "io", "env", "dataset", "reconstruct", "demo", "sensor", "video")
 """Each target ``T`` is :func:`evgrasp.bench.T.bench_T`."""
 
 

@@ -1,4 +1,4 @@
-"""``evgrasp bench emulator|io|env|dataset|reconstruct|demo|sensor``: benchmarks, as JSON."""
+"""``evgrasp bench emulator|io|env|dataset|reconstruct|demo|sensor|video``: benchmarks, as JSON."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import argparse
 def register(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and report its numbers")
     p.add_argument(
-        "target", choices=["emulator", "env", "io", "dataset", "reconstruct", "demo", "sensor"]
+        "target",
+        choices=["emulator", "env", "io", "dataset", "reconstruct", "demo", "sensor", "video"],
     )
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--frames", type=int, default=40)

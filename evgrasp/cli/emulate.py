@@ -27,7 +27,13 @@ def register(sub) -> None:
         "--substep-fraction",
         type=float,
         default=0.5,
-        help="video: largest log change per sub-step, in thresholds (default 0.5)",
+        help="video: bound per sub-step, in thresholds (default 0.5)",
+    )
+    p.add_argument(
+        "--substep-rule",
+        choices=["deviation", "change"],
+        default="deviation",
+        help="video: bound the log path's deviation (default) or its change per sub-step",
     )
     p.add_argument("--lux", type=float, required=True, help="illuminance on the surface [lux]")
     p.add_argument("--preset", default="evk1-vga")

@@ -76,6 +76,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
                 src.fps,
                 static_s=static_s,
                 fraction=args.substep_fraction,
+                rule=getattr(args, "substep_rule", "deviation"),
                 stats=stats,
                 on_time=lambda t: bar.update(t - bar.done),
             ):
@@ -104,6 +105,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
         "max_substeps_per_frame": stats.max_substeps,
         "still_frames": stats.still_frames,
         "substep_fraction": args.substep_fraction,
+        "substep_rule": getattr(args, "substep_rule", "deviation"),
         "lux": float(args.lux),
         "linear": bool(args.linear),
         "preset": preset.name,

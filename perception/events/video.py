@@ -7,13 +7,22 @@ reached at ``static_s + k / fps`` [s]; before the first frame plays it is held s
 ``static_s`` (the static lead-in of a real recording).
 
 Between two frames the radiance is interpolated linearly (the photocurrent is affine in the
-image, so this is linear in photocurrent too) in sub-steps chosen from the change: no pixel's
-log photocurrent moves more than ``fraction`` of its smaller threshold per sub-step, the way
-ESIM (Rebecq et al. 2018) and v2e (Hu et al. 2021) bound the brightness change per sample.
-Within a sub-step the emulator's signal path interpolates the log level and times crossings
-inside it. A run of frames that do not change (log photocurrent within
-:data:`STILL_LOG_CHANGE`) goes through the emulator's static path, so a still video costs what
-a still picture costs and has its statistics.
+image, so this is linear in photocurrent too) in equal sub-steps whose number is chosen from
+the change, per frame, by the worst pixel (:func:`ratio_limits`, :func:`substep_count`):
+
+* ``rule="change"``: no pixel's log photocurrent moves more than ``fraction`` of its smaller
+  threshold per sub-step, the bound ESIM (Rebecq et al. 2018) and v2e (Hu et al. 2021) put on
+  the brightness change per sample;
+* ``rule="deviation"`` (default): the log-linear path the emulator's signal path follows
+  inside a sub-step (it times every crossing on it) stays within ``fraction`` of a threshold
+  of the radiance-linear path. This bounds the crossings' level error directly; for a pan
+  over a photo it needs about 10x fewer sub-steps than ``change`` at the same fraction
+  (a pixel that brightens 30x in one frame needs ~21 sub-steps instead of ~280).
+
+The sub-steps of one frame share the noise hazards of the frame's photocurrent (one emulator
+step over the whole interval does the same). A run of frames that do not change (log
+photocurrent within :data:`STILL_LOG_CHANGE`) goes through the emulator's static path, so a
+still video costs what a still picture costs and has its statistics.
 """
 
 from __future__ import annotations
