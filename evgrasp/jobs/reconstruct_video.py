@@ -71,6 +71,7 @@ class FrameSink:
     def __init__(self, mp4: Path, fps: float, shape: tuple[int, int]) -> None:
         self.mp4, self.npz = mp4, mp4.with_suffix(".npz")
         self.shape = shape
+        mp4.parent.mkdir(parents=True, exist_ok=True)
         self._dir = tempfile.TemporaryDirectory(dir=mp4.parent)
         self._tmp_mp4 = Path(self._dir.name) / "video.mp4"
         fourcc = cv2.VideoWriter_fourcc(*"mp4v")
@@ -317,9 +318,10 @@ class MovingPicture:
             scale, dx = 1.0 + self.zoom_rate * t, 0.0
         # Output pixel (u, v) of the supersampled view <- big-image point.
         cx, cy = self.x0 + ss * w / 2.0, self.y0 + ss * h / 2.0
+        # Pixel centres: src = centre + (dst + 0.5 - half) / scale - 0.5 (+ the pan).
         m = np.array(
-            [[1 / scale, 0, cx + dx - (ss * w / 2.0) / scale - 0.5 / scale + 0.5],
-             [0, 1 / scale, cy - (ss * h / 2.0) / scale - 0.5 / scale + 0.5]]
+            [[1 / scale, 0, cx + dx + (0.5 - ss * w / 2.0) / scale - 0.5],
+             [0, 1 / scale, cy + (0.5 - ss * h / 2.0) / scale - 0.5]]
         )  # fmt: skip
         view = cv2.warpAffine(
             self.big, m, (ss * w, ss * h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
