@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from evgrasp.cli import reconstruct_video
 from evgrasp.cli import types as t
 
 
@@ -36,10 +37,14 @@ def register(sub) -> None:
     p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
+    reconstruct_video.add_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> dict:
     from evgrasp.jobs.reconstruct import cmd_reconstruct
 
+    video = reconstruct_video.dispatch(args)
+    if video is not None:
+        return video
     return cmd_reconstruct(args)
