@@ -42,19 +42,24 @@ def grasp_steps(
 ) -> list[GraspStep]:
     """Open, above the cube (aligned with its yaw), down onto it, close, lift, verify.
 
+    An estimate with ``grasp_position`` (3,) [m] and ``grasp_yaw`` [rad] (e.g.
+    :class:`evgrasp.perception.object_detection.ObjectPose`) is grasped there: the TCP at
+    that point, the fingers closing along that direction; the cube at its centre and yaw.
+
     Args:
-        cube: Where the cube is.
+        cube: Where the cube (or object) is.
         pregrasp_height: Height of the approach above the cube centre [m].
         lift_height: Height of the lift above the cube centre [m].
         speed: Approach speed [m/s].
         slow_speed: Speed near and with the cube [m/s].
     """
-    R = top_down(cube.yaw)
+    R = top_down(getattr(cube, "grasp_yaw", cube.yaw))
+    point = np.asarray(getattr(cube, "grasp_position", cube.position), dtype=float)
 
     def above(dz: float) -> np.ndarray:
         T = np.eye(4)
         T[:3, :3] = R
-        T[:3, 3] = np.asarray(cube.position, dtype=float) + [0.0, 0.0, dz]
+        T[:3, 3] = point + [0.0, 0.0, dz]
         return T
 
     return [

@@ -11,6 +11,7 @@ import numpy as np
 from evgrasp.controllers.grasp_policy import GraspPolicy, PolicyConfig
 from evgrasp.controllers.ik_controller import IKController
 from evgrasp.envs.cameras import mounted_camera
+from evgrasp.envs.objects import sample_shape
 from evgrasp.envs.observation import observation_poses
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
@@ -18,8 +19,10 @@ from evgrasp.envs.scene import (
     HOME_Q,
     SPONGE_SIZE,
     SceneOptions,
-    cube_lift,
     cube_yaw,
+    object_body,
+    object_lift,
+    object_yaw,
 )
 from evgrasp.envs.sim_robot import MujocoDepthSource, MujocoEventSource, MujocoRobot
 from evgrasp.envs.video import EpisodeVideo
@@ -30,16 +33,48 @@ from evgrasp.perception.events import EventEmulator
 
 
 class OraclePerception:
-    """The true cube pose (``--oracle``)."""
+    """The true cube (or object, given its ``shape``) pose (``--oracle``)."""
 
-    def __init__(self, data: mujoco.MjData) -> None:
-        self.data = data
+    def __init__(self, data: mujoco.MjData, shape=None) -> None:
+        self.data, self.shape = data, shape
 
     def locate(self, counts, window_s, depth, T_base_flange):
         from evgrasp.perception.cube_detection import CubeDetection
 
+        if self.shape is not None and self.shape.kind != "cube":
+            from evgrasp.perception.object_detection import ObjectPose
+
+            pos = self.data.body("object").xpos.copy()
+            yaw = object_yaw(self.data, self.shape) or 0.0
+            return CubeDetection(True, "oracle"), ObjectPose(self.shape, pos, yaw, 1.0)
         pos = self.data.body("cube").xpos.copy()
         return CubeDetection(True, "oracle"), CubePose(pos, cube_yaw(self.data), 1.0)
+
+
+def sample_options(rng: np.random.Generator, kind: str = "cube") -> SceneOptions:
+    """An episode's randomized scene with an object of ``kind`` (or ``"random"``): the cube's
+    exactly as before; other kinds draw their size first (:func:`sample_shape`)."""
+    if kind == "cube":
+        return sample_scene(rng, SceneOptions())
+    shape = sample_shape(rng, kind)
+    if shape.kind == "cube":
+        return sample_scene(rng, SceneOptions(cube_size=shape.width))
+    base = SceneOptions(object=shape.kind, object_size=(shape.width, shape.height))
+    return sample_scene(rng, base)
+
+
+def make_perception(options: SceneOptions, event, depth, unknown: bool = False):
+    """The perception for the scene's object: the cube's own, a known object's
+    (:class:`ObjectPerception`) or, ``unknown``, the shape-free one."""
+    if unknown:
+        from evgrasp.perception.unknown_object import UnknownObjectPerception
+
+        return UnknownObjectPerception(event, depth, SPONGE_SIZE[2])
+    if options.object == "cube":
+        return CubePerception(event, depth, options.cube_size, SPONGE_SIZE[2])
+    from evgrasp.perception.object_perception import ObjectPerception
+
+    return ObjectPerception(event, depth, options.shape, SPONGE_SIZE[2])
 
 
 def _collision_counter(model: mujoco.MjModel):
@@ -71,6 +106,21 @@ class World:
         self.renderer = SceneRenderer(self.model)
         self.observe: list[np.ndarray] | None = None
 
+    def fits(self, options: SceneOptions) -> bool:
+        """The compiled scene holds the object of ``options`` (so it can be applied)."""
+        o = self.scene.options
+        return (o.object, o.cube_size, o.object_size, o.include_cube) == (
+            options.object,
+            options.cube_size,
+            options.object_size,
+            options.include_cube,
+        )
+
+    def rebuild(self, options: SceneOptions) -> None:
+        """Compile the scene for another object (new model, data and renderer)."""
+        self.renderer.close()
+        self.__init__(options)
+
     def close(self) -> None:
         self.renderer.close()
 
@@ -78,16 +128,21 @@ class World:
 def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
                 video: EpisodeVideo | None = None, options: SceneOptions | None = None,
                 perception_factory=None, world: World | None = None,
-                label: str = "", preset="evk1-vga") -> dict:  # fmt: skip
+                label: str = "", preset="evk1-vga", object: str = "cube",
+                unknown: bool = False) -> dict:  # fmt: skip
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
     perception (tests inject failures this way). With a ``world`` the scene is randomized in
-    place instead of being rebuilt; with a ``video`` (of the world's model) its frames are
-    added, captioned ``label``."""
+    place instead of being rebuilt (a world built for another object is rebuilt in place);
+    with a ``video`` (of the world's model) its frames are added, captioned ``label``.
+    ``object``: the kind on the sponge (or ``"random"``); ``unknown``: perceive it without
+    knowing its kind or size."""
 
     rng = np.random.default_rng(seed)
-    opts = options or sample_scene(rng, SceneOptions())
+    opts = options or sample_options(rng, object)
     own = world is None
     world = world or World(opts)
+    if not own and not world.fits(opts):
+        world.rebuild(opts)
     model, data = world.model, world.scene.data
     if not own:
         world.scene.apply(opts)
@@ -108,9 +163,9 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     if perception_factory is not None:
         perception = perception_factory(model, data, opts)
     elif oracle:
-        perception = OraclePerception(data)
+        perception = OraclePerception(data, opts.shape)
     else:
-        perception = CubePerception(ev_cam, dp_cam, opts.cube_size, SPONGE_SIZE[2])
+        perception = make_perception(opts, ev_cam, dp_cam, unknown)
     if world.observe is None:
         world.observe = observation_poses(model)
     observe = world.observe
@@ -121,10 +176,13 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
     t0_wall, t0_sim = time.perf_counter(), data.time
     result = policy.run()
     wall, sim = time.perf_counter() - t0_wall, data.time - t0_sim
-    lifted = cube_lift(model, data) if opts.include_cube else -opts.cube_size
+    has_object = opts.include_cube and object_body(model) is not None
+    lifted = object_lift(model, data) if has_object else -opts.cube_size
     success = bool(result.success and lifted >= 0.1)
+    name = opts.object
     out = {"seed": seed, "success": success, "phase": result.phase, "reason": result.reason or
-           ("" if success else f"cube only {lifted * 1e3:.0f} mm above the sponge"),
+           ("" if success else f"{name} only {lifted * 1e3:.0f} mm above the sponge"),
+           "object": name, "object_size": [opts.shape.width, opts.shape.height],
            "sim_seconds": sim, "wall_seconds": wall, "collisions": collisions["count"],
            "tracking_rms_mm": result.tracking_rms_mm,
            "max_joint_step_rad": result.max_joint_step_rad,

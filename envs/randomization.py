@@ -40,6 +40,20 @@ class RandomizationRanges:
             raise SceneError(f"cube_margin={self.cube_margin} must be >= 0")
 
 
+VIEW_HEIGHT = 0.36
+"""Height of the observing event camera above the sponge [m] (the observation pose's)."""
+
+
+def _object_xy_max(base: SceneOptions, margin: float) -> np.ndarray:
+    """Largest |x|, |y| offsets [m] of a non-cube object's centre: its silhouette as the camera
+    straight above the sponge's centre sees it (the top's projection grows by perspective)
+    stays ``margin`` / 2 inside the sponge's edges, as the cube's does."""
+    shape = base.shape
+    grow = VIEW_HEIGHT / (VIEW_HEIGHT - shape.height_z)
+    edge = np.array(SPONGE_SIZE[:2]) / 2 - margin / 2
+    return edge / grow - shape.footprint_radius()
+
+
 def sample_scene(
     rng: np.random.Generator,
     base: SceneOptions | None = None,
@@ -51,6 +65,8 @@ def sample_scene(
     r.validate()
     half = base.cube_size / 2 + r.cube_margin
     xy_max = np.array(SPONGE_SIZE[:2]) / 2 - half
+    if base.object != "cube":
+        xy_max = _object_xy_max(base, r.cube_margin)
     if np.any(xy_max < 0):
         raise SceneError(f"cube_margin={r.cube_margin} leaves no room for the cube on the sponge")
     tilt = rng.uniform(0.0, r.light_tilt)

@@ -1,8 +1,10 @@
-"""Build the evgrasp MuJoCo scene: UR5e + gripper + wrist cameras + table, sponge and cube.
+"""Build the evgrasp MuJoCo scene: UR5e + gripper + wrist cameras + table, sponge and object.
 
 ``assets/ur5e/scene.xml`` is the complete world (:mod:`evgrasp.assets.models`);
-:func:`build_scene` applies :class:`SceneOptions` to it (cube size and pose, lights, camera
-mount). The world frame is the UR5e controller base frame.
+:func:`build_scene` applies :class:`SceneOptions` to it (object kind, size and pose, lights,
+camera mount). The object is the ``cube`` of ``scene.xml`` or, for the other kinds of
+:mod:`evgrasp.envs.objects`, the body ``object`` added in its place. The world frame is the
+UR5e controller base frame.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from evgrasp.assets.arm import (  # noqa: F401  (re-exported: the scene's arm na
 )
 from evgrasp.assets.models import compile_spec, world_spec
 from evgrasp.envs.errors import SceneError
+from evgrasp.envs.objects import add_object, check_kind, make_shape
+from evgrasp.perception.object_shapes import KINDS, ObjectShape
 
 TRANSPARENT_GROUP = 1
 """Geom group of transparent objects; hidden from the depth render."""
@@ -43,16 +47,21 @@ class SceneOptions:
     Attributes:
         cube_size: Cube edge length in [m] (default 50 mm acrylic).
         cube_density: Cube density in [kg/m^3] (PMMA: 1190).
-        cube_xy: Cube centre offset from the sponge centre in the sponge's x/y, in [m].
-        cube_yaw: Cube rotation about world z, in [rad].
-        cube_alpha: Cube opacity in (0, 1); well below 1 for a transparent cube.
-        include_cube: Put a cube on the sponge (False: the empty scene, for false-positive tests).
+        cube_xy: Object (cube) centre offset from the sponge centre in the sponge's x/y, in [m].
+        cube_yaw: Object (cube) rotation about world z, in [rad].
+        cube_alpha: Object (cube) opacity in (0, 1); well below 1 for a transparent object.
+        include_cube: Put the object on the sponge (False: the empty scene, for false-positive
+            tests).
         sponge_shade: Sponge reflectance (RGB value) in [0, 0.2]; black sponge is about 0.03.
         light_intensity: Diffuse intensity of the key light in [0, 2].
         light_direction: Unit-less (x, y, z) direction the key light points along (z < 0).
         fill_intensity: Diffuse intensity of the fill light in [0, 1].
         camera_mount: ``"wrist"`` (eye-in-hand bracket) or ``"overhead"`` (fixed above the sponge).
         overhead_height: Height of the overhead mount above the table top in [m].
+        object: Object kind (:data:`~evgrasp.perception.object_shapes.KINDS`); ``"cube"`` is
+            the cube of ``cube_size``, any other kind is the body ``object``.
+        object_size: (width, height) of a non-cube object in [m] (see
+            :class:`~evgrasp.perception.object_shapes.ObjectShape`); None: the kind's default.
     """
 
     cube_size: float = 0.05
@@ -67,6 +76,15 @@ class SceneOptions:
     fill_intensity: float = 0.15
     camera_mount: Literal["wrist", "overhead"] = "wrist"
     overhead_height: float = 0.45
+    object: str = "cube"
+    object_size: tuple[float, float] | None = None
+
+    @property
+    def shape(self) -> ObjectShape:
+        """The object's shape (the cube's from ``cube_size``)."""
+        if self.object == "cube":
+            return ObjectShape("cube", self.cube_size, self.cube_size)
+        return make_shape(self.object, self.object_size)
 
     def validate(self) -> None:
         """Raise :class:`SceneError` naming the first out-of-range option."""
@@ -78,13 +96,16 @@ class SceneOptions:
         _check_range("fill_intensity", self.fill_intensity, 0.0, 1.0)
         _check_range("overhead_height", self.overhead_height, 0.15, 2.0)
         _check_range("cube_yaw", self.cube_yaw, -2 * math.pi, 2 * math.pi)
+        check_kind(self.object, KINDS)
         if len(self.cube_xy) != 2:
             raise SceneError(f"cube_xy must have 2 values, got {len(self.cube_xy)}")
         half = self.cube_size / 2
+        if self.object != "cube":
+            half = self.shape.footprint_radius()
         for axis, value, limit in zip("xy", self.cube_xy, SPONGE_SIZE[:2], strict=True):
             if not math.isfinite(value) or abs(value) > limit / 2 - half:
                 raise SceneError(
-                    f"cube_xy.{axis}={value} puts the cube off the sponge "
+                    f"cube_xy.{axis}={value} puts the {self.object} off the sponge "
                     f"(|{axis}| must be <= {limit / 2 - half:.3f} m)"
                 )
         d = np.asarray(self.light_direction, dtype=float)
@@ -132,7 +153,7 @@ def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
     half = o.cube_size / 2
     cube_geom = spec.geom("cube")
     cube_body = spec.body("cube")
-    if o.include_cube:
+    if o.include_cube and o.object == "cube":
         cube_geom.size = [half, half, half]
         cube_geom.density = o.cube_density
         cube_geom.rgba = [0.85, 0.92, 1.0, o.cube_alpha]
@@ -145,6 +166,12 @@ def _apply_options(spec: mujoco.MjSpec, o: SceneOptions) -> None:
         cube_body.quat = [math.cos(o.cube_yaw / 2), 0.0, 0.0, math.sin(o.cube_yaw / 2)]
     else:
         spec.delete(cube_body)
+    if o.include_cube and o.object != "cube":
+        shape = o.shape
+        sponge = spec.body("sponge").pos
+        pos = [sponge[0] + o.cube_xy[0], sponge[1] + o.cube_xy[1],
+               sponge[2] + SPONGE_SIZE[2] / 2 + shape.height_z / 2]  # fmt: skip
+        add_object(spec, shape, pos, o.cube_yaw, o.cube_alpha, TRANSPARENT_GROUP)
     spec.geom("sponge").rgba = [o.sponge_shade, o.sponge_shade, o.sponge_shade, 1.0]
     key = spec.light("key_light")
     key.diffuse = [o.light_intensity] * 3
@@ -186,6 +213,52 @@ def cube_lift(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     return float(data.body("cube").xpos[2]) - half - sponge_top_world(model)
 
 
+def object_body(model: mujoco.MjModel) -> str | None:
+    """Name of the scene's object body: ``"cube"``, ``"object"`` or None (empty scene)."""
+    for name in ("cube", "object"):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0:
+            return name
+    return None
+
+
+def object_joint(model: mujoco.MjModel) -> str:
+    """Name of the object's free joint. Raises :class:`SceneError` in an empty scene."""
+    body = object_body(model)
+    if body is None:
+        raise SceneError("the scene has no object")
+    return "cube_joint" if body == "cube" else "object_joint"
+
+
+def object_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the object's geoms (one for the cube, base and walls for a glass). (N,) int."""
+    body = object_body(model)
+    if body is None:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(model.geom_bodyid == model.body(body).id)
+
+
+def object_lift(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Height of the object's bottom above the sponge's top face, in [m] (0 when resting)."""
+    if object_body(model) == "cube":
+        return cube_lift(model, data)
+    return float(data.site("object_bottom").xpos[2]) - sponge_top_world(model)
+
+
+def object_yaw(data: mujoco.MjData, shape: ObjectShape) -> float | None:
+    """The object's true yaw about world z modulo its symmetry period, in [rad]; None for a
+    round object."""
+    period = shape.yaw_period
+    if period is None:
+        return None
+    name = "cube" if shape.kind == "cube" and _has_body(data.model, "cube") else "object"
+    R = data.body(name).xmat.reshape(3, 3)
+    return math.atan2(R[1, 0], R[0, 0]) % period
+
+
+def _has_body(model: mujoco.MjModel, name: str) -> bool:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0
+
+
 def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -> None:
     """Randomize a compiled scene in place (no recompile): cube pose, sponge shade and lights.
 
@@ -195,6 +268,9 @@ def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -
     o.validate()
     if not o.include_cube:
         raise SceneError("apply_options needs a scene with a cube; use build_scene otherwise")
+    if o.object != "cube":
+        _apply_object_options(model, data, o)
+        return
     half = float(model.geom("cube").size[0])
     if abs(2 * half - o.cube_size) > 1e-9:
         raise SceneError(f"cube_size={o.cube_size} differs from the compiled cube ({2 * half})")
@@ -206,12 +282,35 @@ def apply_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -
     data.qpos[adr + 3 : adr + 7] = [math.cos(o.cube_yaw / 2), 0.0, 0.0, math.sin(o.cube_yaw / 2)]
     model.geom_rgba[model.geom("sponge").id] = [o.sponge_shade] * 3 + [1.0]
     model.geom_rgba[model.geom("cube").id, 3] = o.cube_alpha
+    _apply_lights(model, data, o)
+
+
+def _apply_lights(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -> None:
     key, fill = model.light("key_light").id, model.light("fill_light").id
     model.light_diffuse[key] = [o.light_intensity] * 3
     d = np.asarray(o.light_direction, dtype=float)
     model.light_dir[key] = d / np.linalg.norm(d)
     model.light_diffuse[fill] = [o.fill_intensity] * 3
     mujoco.mj_forward(model, data)
+
+
+def _apply_object_options(model: mujoco.MjModel, data: mujoco.MjData, o: SceneOptions) -> None:
+    if not _has_body(model, "object"):
+        raise SceneError(f"the compiled scene has no {o.object}; build it with build_scene")
+    shape = o.shape
+    bottom = model.site("object_bottom")
+    half = -float(bottom.pos[2])
+    if abs(2 * half - shape.height_z) > 1e-9:
+        raise SceneError(f"{o.object} size {o.object_size} differs from the compiled object")
+    reset_home(model, data)
+    sponge = model.body("sponge").pos
+    adr = model.joint("object_joint").qposadr[0]
+    data.qpos[adr : adr + 3] = [sponge[0] + o.cube_xy[0], sponge[1] + o.cube_xy[1],
+                                sponge[2] + SPONGE_SIZE[2] / 2 + half]  # fmt: skip
+    data.qpos[adr + 3 : adr + 7] = [math.cos(o.cube_yaw / 2), 0.0, 0.0, math.sin(o.cube_yaw / 2)]
+    model.geom_rgba[object_geoms(model), 3] = o.cube_alpha
+    model.geom_rgba[model.geom("sponge").id] = [o.sponge_shade] * 3 + [1.0]
+    _apply_lights(model, data, o)
 
 
 def cube_yaw(data: mujoco.MjData) -> float:

@@ -74,10 +74,31 @@ def _enhance(rate: np.ndarray) -> np.ndarray:
     return cv2.erode(img, np.ones((5, 5), np.uint8))
 
 
-def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | None = None,
-                shape: tuple[int, int] | None = None) -> CubeDetection:  # fmt: skip
-    """Find the cube's hole in an accumulated frame, (H, W) or (2, H, W) counts over
-    ``window_s`` seconds. ``expected_area_px``: silhouette area the cube should have."""
+@dataclass
+class HoleFrame:
+    """A frame segmented into sponge and holes (:func:`segment_holes`). All (H, W).
+
+    Attributes:
+        counts: Counts per pixel after the dense-frame median or the binary sparse frame.
+        rate: Algorithm 1's enhanced rate image [events/s].
+        holes: Sparse regions inside the sponge's hull (uint8 0/1), opened.
+        inside: The sponge's hull, eroded (uint8 0/1).
+        outline: The sponge's hull (bool).
+        border: The hull's inner 5-pixel border (bool).
+    """
+
+    counts: np.ndarray
+    rate: np.ndarray
+    holes: np.ndarray
+    inside: np.ndarray
+    outline: np.ndarray
+    border: np.ndarray
+
+
+def segment_holes(counts: np.ndarray, window_s: float,
+                  shape: tuple[int, int] | None = None) -> HoleFrame | CubeDetection:  # fmt: skip
+    """Steps 1-2 of the detection on (H, W) or (2, H, W) counts over ``window_s`` [s]: the
+    sponge and the sparse holes inside it, or a not-found :class:`CubeDetection` saying why."""
     try:
         c = np.asarray(counts, dtype=np.float64)
     except (TypeError, ValueError):
@@ -121,6 +142,18 @@ def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | N
     # a cube near the edge into one long non-rectangular region.
     holes = cv2.morphologyEx(holes.astype(np.uint8), cv2.MORPH_OPEN, np.ones((9, 9), np.uint8))
     border = (filled - cv2.erode(filled, np.ones((5, 5), np.uint8))).astype(bool)
+    return HoleFrame(c, rate, holes, filled, outline, border)
+
+
+def detect_cube(counts: np.ndarray, window_s: float, expected_area_px: float | None = None,
+                shape: tuple[int, int] | None = None) -> CubeDetection:  # fmt: skip
+    """Find the cube's hole in an accumulated frame, (H, W) or (2, H, W) counts over
+    ``window_s`` seconds. ``expected_area_px``: silhouette area the cube should have."""
+    frame = segment_holes(counts, window_s, shape)
+    if isinstance(frame, CubeDetection):
+        return frame
+    c, rate, holes, filled = frame.counts, frame.rate, frame.holes, frame.inside
+    outline, border = frame.outline, frame.border
     hn, hl, hs, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
     best = None
     for k in range(1, hn):
