@@ -51,12 +51,14 @@ class OraclePerception:
         return CubeDetection(True, "oracle"), CubePose(pos, cube_yaw(self.data), 1.0)
 
 
-def sample_options(rng: np.random.Generator, kind: str = "cube") -> SceneOptions:
+def sample_options(rng: np.random.Generator, kind: str = "cube",
+                   size: tuple[float, float] | None = None) -> SceneOptions:  # fmt: skip
     """An episode's randomized scene with an object of ``kind`` (or ``"random"``): the cube's
-    exactly as before; other kinds draw their size first (:func:`sample_shape`)."""
-    if kind == "cube":
+    exactly as before; other kinds draw their size first (:func:`sample_shape`) unless
+    ``size`` (width, height) [m] is given."""
+    if kind == "cube" and size is None:
         return sample_scene(rng, SceneOptions())
-    shape = sample_shape(rng, kind)
+    shape = sample_shape(rng, kind, size)
     if shape.kind == "cube":
         return sample_scene(rng, SceneOptions(cube_size=shape.width))
     base = SceneOptions(object=shape.kind, object_size=(shape.width, shape.height))
@@ -129,16 +131,17 @@ def run_episode(seed: int, oracle: bool, window: float, ik: IKController,
                 video: EpisodeVideo | None = None, options: SceneOptions | None = None,
                 perception_factory=None, world: World | None = None,
                 label: str = "", preset="evk1-vga", object: str = "cube",
-                unknown: bool = False) -> dict:  # fmt: skip
+                unknown: bool = False,
+                size: tuple[float, float] | None = None) -> dict:  # fmt: skip
     """One randomized episode; ``perception_factory(model, data, options)`` may replace the
     perception (tests inject failures this way). With a ``world`` the scene is randomized in
     place instead of being rebuilt (a world built for another object is rebuilt in place);
     with a ``video`` (of the world's model) its frames are added, captioned ``label``.
     ``object``: the kind on the sponge (or ``"random"``); ``unknown``: perceive it without
-    knowing its kind or size."""
+    knowing its kind or size; ``size``: its (width, height) [m] instead of a random one."""
 
     rng = np.random.default_rng(seed)
-    opts = options or sample_options(rng, object)
+    opts = options or sample_options(rng, object, size)
     own = world is None
     world = world or World(opts)
     if not own and not world.fits(opts):

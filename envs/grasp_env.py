@@ -59,6 +59,8 @@ from evgrasp.envs.scene import (
     arm_dof_indices,
     arm_qpos_indices,
     contiguous,
+    object_body,
+    object_joint,
     sponge_top_world,
 )
 from evgrasp.envs.sim_robot import FINGER_CLOSED, MujocoRobot
@@ -188,7 +190,7 @@ class TransparentCubeGraspEnv(gym.Env):
         cfg.validate()
         self.config, self.render_mode = cfg, render_mode
         self.metadata = {**self.metadata, "render_fps": round(1 / cfg.control_dt)}
-        self._scene = SimScene.build(SceneOptions(cube_size=cfg.cube_size))
+        self._scene = SimScene.build(self._scene_options())
         self.model, self.data = self._scene.model, self._scene.data
         self.robot = MujocoRobot(self.model, self.data)
         self._n_sub = round(cfg.control_dt / self.robot.control_period_s)
@@ -197,14 +199,15 @@ class TransparentCubeGraspEnv(gym.Env):
         self._va = contiguous(arm_dof_indices(self.model))
         jr = self.model.jnt_range[[self.model.joint(j).id for j in ARM_JOINTS]]
         self._q_lo, self._q_hi = jr[:, 0] + math.radians(3), jr[:, 1] - math.radians(3)
-        self._cube_geom = self.model.geom("cube").id
-        self._cube_body = self.model.body("cube").id
-        self._cube_half = float(self.model.geom("cube").size[0])
+        # The object: the cube, or another kind's body (TransparentObjectGrasp-v0).
+        self._cube_body = self.model.body(object_body(self.model)).id
+        self._cube_half = self._scene.options.shape.height_z / 2
+        self._geom_body = self.model.geom_bodyid.tolist()
         self._ws_lo, self._ws_hi = (np.asarray(v, dtype=float) for v in cfg.workspace)
         self._tcp_site = self.model.site("tcp").id
         self._pads = (self.model.geom("left_pad").id, self.model.geom("right_pad").id)
         self._finger = self.model.joint("left_finger_joint").qposadr[0]
-        self._cube_adr = self.model.joint("cube_joint").qposadr[0]
+        self._cube_adr = self.model.joint(object_joint(self.model)).qposadr[0]
         self._sponge_xy = self.model.body("sponge").pos[:2].copy()
         self._sponge_top = sponge_top_world(self.model)
         self._q0 = self._initial_q()
@@ -230,6 +233,10 @@ class TransparentCubeGraspEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
 
     # ------------------------------------------------------------------------ set-up
+    def _scene_options(self) -> SceneOptions:
+        """The options the scene is compiled with (subclasses: another object)."""
+        return SceneOptions(cube_size=self.config.cube_size)
+
     def _initial_q(self) -> np.ndarray:
         if self.config.initial_pose == "home":
             return HOME_Q.copy()
@@ -456,13 +463,13 @@ class TransparentCubeGraspEnv(gym.Env):
         d = self.data
         n_pads = 0
         if d.ncon:
-            cube, (left, right) = self._cube_geom, self._pads
+            cube, (left, right), body = self._cube_body, self._pads, self._geom_body
             # A few contacts per step: a loop over Python ints beats numpy's per-call cost.
             touching = set()
             for g1, g2 in d.contact.geom[: d.ncon].tolist():
-                if g1 == cube:
+                if body[g1] == cube:
                     touching.add(g2)
-                elif g2 == cube:
+                elif body[g2] == cube:
                     touching.add(g1)
             n_pads = (left in touching) + (right in touching)
         x, y, z = d.xpos[self._cube_body].tolist()
@@ -479,7 +486,7 @@ class TransparentCubeGraspEnv(gym.Env):
         x, y, z = self.data.qpos[self._cube_adr : self._cube_adr + 3]
         hx, hy = SPONGE_SIZE[0] / 2, SPONGE_SIZE[1] / 2
         outside = abs(x - self._sponge_xy[0]) > hx or abs(y - self._sponge_xy[1]) > hy
-        return bool(outside and z < self._sponge_top + self.config.cube_size)
+        return bool(outside and z < self._sponge_top + 2 * self._cube_half)
 
     def cube_pose(self) -> np.ndarray:
         """True cube pose: position [m] and quaternion (w, x, y, z) in the base frame. (7,)."""

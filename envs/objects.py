@@ -75,6 +75,24 @@ def check_kind(kind: str, allowed: tuple[str, ...] = CHOICES) -> None:
         raise SceneError(f"unknown object {kind!r}; choose one of {', '.join(allowed)}")
 
 
+def check_object_option(kind: str) -> None:
+    """Raise :class:`SceneError` unless ``kind`` is a ``--object`` value (a kind, ``random``
+    or ``unknown``)."""
+    check_kind(kind, (*CHOICES, "unknown"))
+
+
+def object_size(kind: str, size: tuple[float, float] | None) -> tuple[float, float] | None:
+    """A user's fixed ``size`` (width, height) [m] for ``kind`` checked (None passes): a size
+    needs one kind; raises :class:`SceneError` naming the limits."""
+    if size is None:
+        return None
+    if kind in ("random", "unknown"):
+        raise SceneError(f"an object size needs one kind, not {kind!r}; choose one of "
+                         f"{', '.join(KINDS)}")  # fmt: skip
+    make_shape(kind, tuple(size))
+    return float(size[0]), float(size[1])
+
+
 def make_shape(kind: str, size: tuple[float, float] | None = None) -> ObjectShape:
     """The shape of ``kind`` at ``size`` (width, height) [m] (default :data:`DEFAULT_SIZES`),
     checked against :data:`SIZE_LIMITS`. Raises :class:`SceneError`."""
@@ -96,12 +114,15 @@ def _size_names(kind: str) -> tuple[str, str]:
     return {"cube": ("edge", "edge"), "prism": ("side", "length")}.get(kind, ("diameter", "height"))
 
 
-def sample_shape(rng: np.random.Generator, kind: str) -> ObjectShape:
+def sample_shape(rng: np.random.Generator, kind: str,
+                 size: tuple[float, float] | None = None) -> ObjectShape:  # fmt: skip
     """A shape of ``kind`` (or a random kind for ``"random"``) with its size drawn uniformly
-    from :data:`SIZE_RANGES`."""
+    from :data:`SIZE_RANGES`, or ``size`` (width, height) [m] when given (checked)."""
     check_kind(kind)
     if kind == "random":
         kind = KINDS[int(rng.integers(len(KINDS)))]
+    if size is not None:
+        return make_shape(kind, size)
     (wlo, whi), (hlo, hhi) = SIZE_RANGES[kind]
     return make_shape(kind, (float(rng.uniform(wlo, whi)), float(rng.uniform(hlo, hhi))))
 

@@ -9,14 +9,23 @@ imported only when an environment is made. Registering twice is a no-op.
 from __future__ import annotations
 
 ENV_ID = "evgrasp/TransparentCubeGrasp-v0"
+OBJECT_ENV_ID = "evgrasp/TransparentObjectGrasp-v0"
+"""Any kind of the object set (``object="random"`` by default; :mod:`evgrasp.envs.object_env`)."""
 MAX_EPISODE_STEPS = 600
 """Time limit in steps: 12 s of simulated time at the default ``control_dt`` of 0.02 s."""
 
 
 def register_envs() -> None:
-    """Register ``evgrasp/TransparentCubeGrasp-v0`` (lazy entry point: no MuJoCo import)."""
+    """Register ``evgrasp/TransparentCubeGrasp-v0`` and ``evgrasp/TransparentObjectGrasp-v0``
+    (lazy entry points: no MuJoCo import)."""
     from gymnasium.envs.registration import register, registry
 
+    if OBJECT_ENV_ID not in registry:
+        register(
+            id=OBJECT_ENV_ID,
+            entry_point="evgrasp.envs.object_env:TransparentObjectGraspEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
     if ENV_ID in registry:
         return
     register(

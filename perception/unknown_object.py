@@ -110,20 +110,45 @@ def back_project(contour_px: np.ndarray, K: np.ndarray, dist: np.ndarray,
 
 
 def _hull(points: np.ndarray) -> np.ndarray:
-    return cv2.convexHull(points.astype(np.float32)).reshape(-1, 2)
+    return cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(float)
 
 
 def _area(poly: np.ndarray) -> float:
-    return float(cv2.contourArea(poly.astype(np.float32))) if len(poly) >= 3 else 0.0
+    if len(poly) < 3:
+        return 0.0
+    x, y = poly[:, 0], poly[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+
+
+def _ccw(poly: np.ndarray) -> np.ndarray:
+    x, y = poly[:, 0], poly[:, 1]
+    signed = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    return poly if signed >= 0 else poly[::-1]
 
 
 def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection of two convex polygons (Sutherland-Hodgman clipping of ``a`` by ``b``'s
+    edges). (M, 2), empty when they do not overlap. (cv2.intersectConvexConvex returned areas
+    above either polygon's for some of these near-coincident outlines.)"""
     if len(a) < 3 or len(b) < 3:
-        return np.zeros((0, 2), np.float32)
-    area, poly = cv2.intersectConvexConvex(a.astype(np.float32), b.astype(np.float32))
-    if poly is None or area <= 0:
-        return np.zeros((0, 2), np.float32)
-    return poly.reshape(-1, 2)
+        return np.zeros((0, 2))
+    out = _ccw(np.asarray(a, dtype=float))
+    clip = _ccw(np.asarray(b, dtype=float))
+    for p, q in zip(clip, np.roll(clip, -1, axis=0), strict=True):
+        if len(out) == 0:
+            break
+        e = q - p
+        side = e[0] * (out[:, 1] - p[1]) - e[1] * (out[:, 0] - p[0])  # >= 0: inside
+        nxt, side_n = np.roll(out, -1, axis=0), np.roll(side, -1)
+        pts = []
+        for cur, sc, nx, sn in zip(out, side, nxt, side_n, strict=True):
+            if sc >= 0:
+                pts.append(cur)
+            if (sc >= 0) != (sn >= 0):
+                t = sc / (sc - sn)
+                pts.append(cur + t * (nx - cur))
+        out = np.array(pts) if pts else np.zeros((0, 2))
+    return out
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:

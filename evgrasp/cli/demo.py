@@ -11,6 +11,20 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    p.add_argument("--object", default="cube",
+                   help="cube, cylinder, prism, glass, random or unknown")  # fmt: skip
+    p.add_argument(
+        "--object-size",
+        type=float,
+        nargs=2,
+        metavar=("WIDTH", "HEIGHT"),
+        help="fixed object size [m] (default: drawn from the kind's range)",
+    )
+    p.add_argument(
+        "--unknown",
+        action="store_true",
+        help="perceive the object without its kind or size (two views)",
+    )
     p.add_argument("--video", help="MP4: external view | event frame with the detection | depth")
     p.add_argument("--video-episodes", type=int, help="episodes in the video (default: all)")
     p.add_argument("--oracle", action="store_true", help="use the true cube pose (debugging)")

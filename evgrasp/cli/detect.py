@@ -17,6 +17,20 @@ def register(sub) -> None:
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=float,
                    help="window [s] (default 20 s as the thesis; --recording: all)")  # fmt: skip
+    p.add_argument("--object", default="cube",
+                   help="cube, cylinder, prism, glass, random or unknown (--sim)")  # fmt: skip
+    p.add_argument(
+        "--object-size",
+        type=float,
+        nargs=2,
+        metavar=("WIDTH", "HEIGHT"),
+        help="fixed object size [m] (default: drawn from the kind's range)",
+    )
+    p.add_argument(
+        "--unknown",
+        action="store_true",
+        help="perceive the object without its kind or size (two views)",
+    )
     p.add_argument("--calib", help="OpenCV calibration YAML (intrinsics) instead of ground truth")
     p.add_argument("--save-images", help="folder for annotated PNGs of every trial")
     p.add_argument("--out", help="annotated PNG for --recording (default detection.png)")

@@ -27,6 +27,15 @@ def cmd_demo(args: argparse.Namespace) -> dict:
     from evgrasp.perception.events import get_preset
 
     preset = get_preset(getattr(args, "preset", "evk1-vga"))
+    from evgrasp.envs.objects import check_object_option, object_size
+
+    kind = getattr(args, "object", "cube")
+    check_object_option(kind)
+    unknown = getattr(args, "unknown", False) or kind == "unknown"
+    kind = "random" if kind == "unknown" else kind
+    size = object_size(kind, getattr(args, "object_size", None))
+    if args.video and kind != "cube":
+        raise UsageError("--video draws the cube only; leave it out with --object")
     ik = IKController()
     world = World()
     video = EpisodeVideo(args.video, world.model) if args.video else None
@@ -39,7 +48,8 @@ def cmd_demo(args: argparse.Namespace) -> dict:
                 label = f"episode {k + 1}/{args.episodes}   seed {seed}"
                 v = video if args.video_episodes is None or k < args.video_episodes else None
                 r = run_episode(seed, args.oracle, args.accumulate, ik, world=world, video=v,
-                                label=label, preset=preset)  # fmt: skip
+                                label=label, preset=preset, object=kind, unknown=unknown,
+                                size=size)  # fmt: skip
                 results.append(r)
                 bar.update(1)
     finally:
@@ -64,6 +74,10 @@ def cmd_demo(args: argparse.Namespace) -> dict:
         "ik_solve_ms_median": float(np.median(ik.solve_times) * 1e3) if ik.solve_times else None,
         "oracle": bool(args.oracle),
     }
+    if kind != "cube" or unknown:
+        out["object"] = "unknown" if unknown and kind == "random" else kind
+        out["unknown"] = unknown
+        out["per_kind"] = _per_kind(results)
     if args.video:
         out["video"] = args.video
     if not args.json:
@@ -73,3 +87,15 @@ def cmd_demo(args: argparse.Namespace) -> dict:
             print(f"  seed {f['seed']}: {f['phase']}: {f['reason']}")
     log(f"demo: {out['sim_seconds'] / max(out['wall_seconds'], 1e-9):.1f}x real time")
     return out
+
+
+def _per_kind(results: list[dict]) -> dict:
+    """Episodes, successes and success rate per object kind."""
+    out: dict[str, dict] = {}
+    for r in results:
+        k = out.setdefault(r["object"], {"episodes": 0, "successes": 0})
+        k["episodes"] += 1
+        k["successes"] += int(r["success"])
+    for k in out.values():
+        k["success_rate"] = k["successes"] / k["episodes"]
+    return dict(sorted(out.items()))

@@ -188,6 +188,9 @@ def cmd_detect(args: argparse.Namespace) -> dict:
         save.mkdir(parents=True, exist_ok=True)
     from evgrasp.perception.events import get_preset
 
+    kind = getattr(args, "object", "cube")
+    if kind != "cube" or getattr(args, "unknown", False) or getattr(args, "object_size", None):
+        return _cmd_detect_object(args, kind, save)
     result = run_sim(args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
                      args.empty_trials, args.calib, save, args.quiet,
                      preset=get_preset(getattr(args, "preset", "evk1-vga")))  # fmt: skip
@@ -197,4 +200,26 @@ def cmd_detect(args: argparse.Namespace) -> dict:
               f"{pe['median']} mm, p95 {pe['p95']}; yaw median {ye['median']} deg; false "
               f"positives {result['false_positives']}/{result['empty_trials']}")  # fmt: skip
     log(f"detect: {np.mean([result['seconds_per_detection']['median'] or 0]):.2f} s/detection")
+    return result
+
+
+def _cmd_detect_object(args: argparse.Namespace, kind: str, save: Path | None) -> dict:
+    """``detect --sim --object KIND`` (:mod:`evgrasp.jobs.object_detect`)."""
+    from evgrasp.envs.objects import check_object_option, object_size
+    from evgrasp.jobs.object_detect import run_object_sim
+    from evgrasp.perception.events import get_preset
+
+    check_object_option(kind)
+    if args.calib:
+        raise UsageError("--calib applies to the cube only")
+    result = run_object_sim(kind, args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
+                            args.empty_trials, save, args.quiet,
+                            preset=get_preset(getattr(args, "preset", "evk1-vga")),
+                            unknown=args.unknown,
+                            size=object_size(kind, args.object_size))  # fmt: skip
+    if not args.json:
+        pe = result["position_error_mm"]
+        print(f"{kind}: detected {result['detected']}/{result['trials']}; position error median "
+              f"{pe['median']} mm, p95 {pe['p95']}; false positives "
+              f"{result['false_positives']}/{result['empty_trials']}")  # fmt: skip
     return result

@@ -51,10 +51,13 @@ def _observe(model, data, renderer, em, rng, q, window):
 
 def run_object_sim(kind: str, trials: int, seed: int, window: float, empty_trials: int = 20,
                    save_images: Path | None = None, quiet: bool = False,
-                   preset="evk1-vga") -> dict:  # fmt: skip
+                   preset="evk1-vga", unknown: bool = False,
+                   size: tuple[float, float] | None = None) -> dict:  # fmt: skip
     """``trials`` randomized scenes with an object of ``kind`` (or ``random`` / ``unknown``)
-    plus ``empty_trials`` scenes without one; see the module docstring."""
-    unknown = kind == "unknown"
+    plus ``empty_trials`` scenes without one; see the module docstring. ``unknown``: perceive
+    ``kind`` as an unknown object; ``size``: fixed (width, height) [m]."""
+    label = "unknown" if unknown and kind == "random" else kind
+    kind, unknown = ("random", True) if kind == "unknown" else (kind, unknown)
     rng = np.random.default_rng(seed)
     pos_err, yaw_err, failures, times, per_trial = [], [], [], [], []
     by_kind: dict[str, dict] = defaultdict(lambda: {"trials": 0, "detected": 0, "errors": []})
@@ -62,7 +65,7 @@ def run_object_sim(kind: str, trials: int, seed: int, window: float, empty_trial
     with Progress(trials + empty_trials, "detect", enabled=not quiet) as bar:
         for k in range(trials + empty_trials):
             with_obj = k < trials
-            opts = sample_options(rng, "random" if unknown else kind)
+            opts = sample_options(rng, kind, size)
             if not with_obj:
                 opts = replace(opts, include_cube=False)
             scene = SimScene.build(opts)
@@ -127,7 +130,8 @@ def run_object_sim(kind: str, trials: int, seed: int, window: float, empty_trial
         if s["trials"]
     }
     return {
-        "object": kind,
+        "object": label,
+        "unknown": unknown,
         "trials": trials,
         "detected": detected,
         "detection_rate": detected / trials if trials else 0.0,
