@@ -29,6 +29,8 @@ def register(sub) -> None:
     q.add_argument("--duration", type=float, default=2.0, help="static recording per sample [s]")
     q.add_argument("--preset", default="evk1-vga", help="event sensor preset")
     q.add_argument("--rgb", action="store_true", help="also store the event camera's RGB render")
+    q.add_argument("--object", default="cube",
+                   help="cube, cylinder, prism, glass or random")  # fmt: skip
     q.add_argument(
         "--verify",
         action="store_true",
@@ -50,12 +52,13 @@ def run_generate(args: argparse.Namespace) -> dict:
     from evgrasp.datasets.generate import generate, repair
     from evgrasp.datasets.sample import SampleConfig
     from evgrasp.datasets.shards import DatasetSpec
+    from evgrasp.envs.objects import check_kind
     from evgrasp.perception.events import get_preset
 
     get_preset(args.preset)  # an unknown preset is an error before anything is written
-    spec = DatasetSpec(
-        args.samples, args.shard_size, SampleConfig(args.seed, args.duration, args.preset, args.rgb)
-    )
+    check_kind(args.object)
+    config = SampleConfig(args.seed, args.duration, args.preset, args.rgb, args.object)
+    spec = DatasetSpec(args.samples, args.shard_size, config)
     folder = Path(args.out)
     checked = repair(folder) if args.verify else None
     out = generate(

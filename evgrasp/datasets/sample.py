@@ -8,6 +8,11 @@ around the preset, and the camera pose around the observation pose; a static eve
 ``duration`` seconds from the wrist event camera; the depth image; optionally the RGB render;
 labels: cube pose in the base and event-camera frames (OpenCV convention), the cube's mask and
 box in the event image, both cameras' intrinsics and poses, and every randomization value.
+
+``object`` other than ``"cube"`` (a kind or ``random``): the sample's object kind and size are
+drawn instead of the cube size (:func:`~evgrasp.envs.objects.sample_shape`), and the labels
+name them (``object``, ``object_size_m``) with ``T_base_object``, ``T_cam_object`` and
+``object_box_xyxy`` in place of the cube's keys; the mask is the object's silhouette.
 """
 
 from __future__ import annotations
@@ -21,10 +26,11 @@ import mujoco
 import numpy as np
 
 from evgrasp.envs.cameras import camera_intrinsics, camera_pose_world
+from evgrasp.envs.objects import sample_shape
 from evgrasp.envs.observation import observation_pose
 from evgrasp.envs.randomization import sample_scene
 from evgrasp.envs.rendering import SceneRenderer
-from evgrasp.envs.scene import SceneOptions
+from evgrasp.envs.scene import SceneOptions, object_body
 from evgrasp.envs.sim_robot import MujocoRobot
 from evgrasp.envs.world import SimScene
 from evgrasp.perception.events import EVENT_DTYPE, EventEmulator, get_preset
@@ -45,6 +51,7 @@ class SampleConfig:
     duration: float = 2.0
     preset: str = "evk1-vga"
     rgb: bool = False
+    object: str = "cube"
 
 
 @dataclass
@@ -72,26 +79,46 @@ class SampleMaker:
     def __init__(self, config: SampleConfig) -> None:
         self.config = config
         self.preset = get_preset(config.preset)
-        self._worlds: dict[float, tuple[SimScene, SceneRenderer]] = {}
+        self._worlds: dict[tuple, tuple[SimScene, SceneRenderer]] = {}
 
     def close(self) -> None:
         for _, renderer in self._worlds.values():
             renderer.close()
         self._worlds.clear()
 
-    def _world(self, cube_size: float) -> tuple[SimScene, SceneRenderer]:
-        if cube_size not in self._worlds:
-            scene = SimScene.build(SceneOptions(cube_size=cube_size))
-            self._worlds[cube_size] = (scene, SceneRenderer(scene.model))
-        return self._worlds[cube_size]
+    def _world(self, key) -> tuple[SimScene, SceneRenderer]:
+        """The scene of cube size ``key`` (a float), or of a (kind, width, height) shape; one
+        non-cube shape is kept (their sizes are continuous)."""
+        if key not in self._worlds:
+            if isinstance(key, tuple):
+                for k in [k for k in self._worlds if isinstance(k, tuple)]:
+                    self._worlds.pop(k)[1].close()
+                kind, w, h = key
+                opts = SceneOptions(object=kind, object_size=(w, h))
+            else:
+                opts = SceneOptions(cube_size=key)
+            scene = SimScene.build(opts)
+            self._worlds[key] = (scene, SceneRenderer(scene.model))
+        return self._worlds[key]
 
     def make(self, index: int) -> Sample:
         """Sample ``index`` (depends only on the dataset seed and ``index``)."""
         c = self.config
         rng = np.random.default_rng([c.seed, index])
-        size = float(CUBE_SIZES[int(rng.integers(len(CUBE_SIZES)))])
+        shape = None
+        if c.object == "cube":
+            size = float(CUBE_SIZES[int(rng.integers(len(CUBE_SIZES)))])
+            key, kind_options = size, {"cube_size": size}
+        else:
+            shape = sample_shape(rng, c.object)
+            size = shape.width
+            if shape.kind == "cube":
+                key, kind_options = size, {"cube_size": size}
+            else:
+                key = (shape.kind, shape.width, shape.height)
+                kind_options = {"object": shape.kind, "object_size": (shape.width, shape.height)}
         base = SceneOptions(
-            cube_size=size,
+            **kind_options,
             cube_alpha=float(rng.uniform(0.12, 0.25)),
             fill_intensity=float(rng.uniform(0.05, 0.3)),
         )
@@ -99,7 +126,7 @@ class SampleMaker:
         lux = self.preset.scene_lux * math.exp(rng.uniform(*np.log(LUX_RANGE)))
         pixel = _sensor_around(self.preset.pixel, rng)
         offset = tuple(float(v) for v in rng.uniform(-CAMERA_OFFSET, CAMERA_OFFSET, 2))
-        scene, renderer = self._world(size)
+        scene, renderer = self._world(key)
         scene.apply(options)
         model, data = scene.model, scene.data
         robot = MujocoRobot(model, data)
@@ -118,12 +145,16 @@ class SampleMaker:
         rgb = renderer.rgb(data, "event_camera").copy() if c.rgb else None
         T_world_cam = camera_pose_world(model, data, "event_camera")
         T_world_depth = camera_pose_world(model, data, "depth_camera")
+        body = object_body(model)
         T_world_cube = np.eye(4)
-        T_world_cube[:3, :3] = data.body("cube").xmat.reshape(3, 3)
-        T_world_cube[:3, 3] = data.body("cube").xpos
+        T_world_cube[:3, :3] = data.body(body).xmat.reshape(3, 3)
+        T_world_cube[:3, 3] = data.body(body).xpos
         T_cam_cube = np.linalg.inv(T_world_cam) @ T_world_cube
         camera = self.preset.camera
-        mask, box = cube_mask(camera, T_cam_cube, size)
+        if shape is None:
+            mask, box = cube_mask(camera, T_cam_cube, size)
+        else:
+            mask, box = object_mask(camera, T_cam_cube, shape)
         labels = {
             "index": index,
             "seed": c.seed,
@@ -143,6 +174,8 @@ class SampleMaker:
             "camera_offset_m": list(offset),
             "events": len(events),
         }
+        if shape is not None:
+            labels = _object_labels(labels, shape)
         return Sample(events, depth.astype(np.float32), mask, rgb, labels)
 
 
@@ -157,13 +190,37 @@ def _sensor_around(p, rng: np.random.Generator):
     )
 
 
+def _object_labels(labels: dict, shape) -> dict:
+    """The cube's label keys renamed for an object, with its kind and size."""
+    out = {}
+    for k, v in labels.items():
+        if k == "cube_size_m":
+            out["object"] = shape.kind
+            out["object_size_m"] = [shape.width, shape.height]
+        else:
+            out[k.replace("cube", "object")] = v
+    return out
+
+
+def object_mask(camera, T_cam_object: np.ndarray, shape) -> tuple[np.ndarray, list[int]]:
+    """An object's silhouette in the (distorted) image: the convex hull of its
+    :meth:`~evgrasp.perception.object_shapes.ObjectShape.hull_points` projected with the lens
+    distortion; and its box ``[x0, y0, x1, y1]`` [px] (``[0, 0, 0, 0]`` behind the camera)."""
+    pts = shape.hull_points() @ T_cam_object[:3, :3].T + T_cam_object[:3, 3]
+    return _hull_mask(camera, pts)
+
+
 def cube_mask(camera, T_cam_cube: np.ndarray, size: float) -> tuple[np.ndarray, list[int]]:
     """The cube's silhouette in the (distorted) image: the convex hull of its corners projected
     with the lens distortion; and its box
     ``[x0, y0, x1, y1]`` in [px] (empty box ``[0, 0, 0, 0]`` when it is behind the camera)."""
     h = size / 2
     corners = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
-    pts = corners @ T_cam_cube[:3, :3].T + T_cam_cube[:3, 3]
+    return _hull_mask(camera, corners @ T_cam_cube[:3, :3].T + T_cam_cube[:3, 3])
+
+
+def _hull_mask(camera, pts: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Mask and box of the projected convex hull of camera-frame points (N, 3) [m]."""
     mask = np.zeros((camera.height, camera.width), np.uint8)
     if np.any(pts[:, 2] <= 0):
         return mask, [0, 0, 0, 0]

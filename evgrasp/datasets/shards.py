@@ -50,7 +50,10 @@ class DatasetSpec:
         return range(j * self.shard_size, min((j + 1) * self.shard_size, self.samples))
 
     def as_json(self) -> dict:
-        return {"samples": self.samples, "shard_size": self.shard_size, **asdict(self.sample)}
+        sample = asdict(self.sample)
+        if sample.get("object") == "cube":  # as before objects existed: old manifests resume
+            sample.pop("object")
+        return {"samples": self.samples, "shard_size": self.shard_size, **sample}
 
 
 def shard_name(j: int) -> str:
