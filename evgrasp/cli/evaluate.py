@@ -12,6 +12,8 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--accumulate", type=float, default=2.0, help="static window [s]")
+    p.add_argument("--object", default="cube",
+                   help="cube, cylinder, prism, glass, random or unknown")  # fmt: skip
     _executor_args(p)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
@@ -29,6 +31,7 @@ def run(args: argparse.Namespace) -> dict:
         workers=args.workers,
         ray_address=args.ray_address,
         quiet=args.quiet,
+        object=args.object,
     )
     if not args.json:
         lo, hi = out["ci95"]

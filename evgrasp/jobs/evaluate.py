@@ -33,8 +33,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return lo, hi
 
 
-def run_chunk(seeds: list[int], window: float) -> list[dict]:
-    """Episodes of ``seeds`` in one process (one world, one IK controller)."""
+def run_chunk(seeds: list[int], window: float, object: str = "cube") -> list[dict]:
+    """Episodes of ``seeds`` in one process (one world, one IK controller); ``object``: the
+    kind, ``random`` or ``unknown`` (a random kind, perceived as unknown)."""
     from evgrasp.controllers.ik_controller import IKController
     from evgrasp.envs.episode import World, run_episode
 
@@ -42,7 +43,9 @@ def run_chunk(seeds: list[int], window: float) -> list[dict]:
     try:
         out = []
         for s in seeds:
-            r = run_episode(s, False, window, ik, world=world)
+            unknown = object == "unknown"
+            kind = "random" if unknown else object
+            r = run_episode(s, False, window, ik, world=world, object=kind, unknown=unknown)
             out.append(
                 {
                     k: r[k]
@@ -54,6 +57,7 @@ def run_chunk(seeds: list[int], window: float) -> list[dict]:
                         "sim_seconds",
                         "wall_seconds",
                         "collisions",
+                        "object",
                     )
                 }
             )
@@ -71,12 +75,17 @@ def evaluate(
     workers: int = 1,
     ray_address: str | None = None,
     quiet: bool = False,
+    object: str = "cube",
 ) -> dict:
-    """Success statistics of ``episodes`` episodes from ``seed`` (see the module docstring)."""
+    """Success statistics of ``episodes`` episodes from ``seed`` (see the module docstring);
+    ``object``: a kind, ``random`` or ``unknown`` (then also ``per_kind`` rates)."""
+    from evgrasp.envs.objects import check_object_option
+
     if episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {episodes}")
+    check_object_option(object)
     seeds = list(range(seed, seed + episodes))
-    chunks = [(seeds[i : i + CHUNK], window) for i in range(0, episodes, CHUNK)]
+    chunks = [(seeds[i : i + CHUNK], window, object) for i in range(0, episodes, CHUNK)]
     results: list[dict] = []
     t0 = time.perf_counter()
     with Progress(episodes, "evaluate", "episodes", enabled=not quiet) as bar:
@@ -98,7 +107,8 @@ def evaluate(
     succ = sum(r["success"] for r in results)
     lo, hi = wilson_interval(succ, len(results))
     failures = [r for r in results if not r["success"]]
-    return {
+    replay = "" if object == "cube" else f" --object {object}"
+    out = {
         "episodes": len(results),
         "successes": succ,
         "success_rate": succ / len(results),
@@ -109,7 +119,7 @@ def evaluate(
                 "seed": r["seed"],
                 "phase": r["phase"],
                 "reason": r["reason"],
-                "replay": f"evgrasp demo --seed {r['seed']} --episodes 1",
+                "replay": f"evgrasp demo --seed {r['seed']} --episodes 1{replay}",
             }
             for r in failures
         ],
@@ -121,3 +131,9 @@ def evaluate(
         "workers": workers,
         "window_s": window,
     }
+    if object != "cube":
+        from evgrasp.jobs.demo import _per_kind
+
+        out["object"] = object
+        out["per_kind"] = _per_kind(results)
+    return out
