@@ -128,27 +128,30 @@ def _ccw(poly: np.ndarray) -> np.ndarray:
 
 def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Intersection of two convex polygons (Sutherland-Hodgman clipping of ``a`` by ``b``'s
-    edges). (M, 2), empty when they do not overlap. (cv2.intersectConvexConvex returned areas
-    above either polygon's for some of these near-coincident outlines.)"""
+    edges, on Python floats: the polygons are small). (M, 2), empty when they do not overlap.
+    (cv2.intersectConvexConvex returned areas above either polygon's for some of these
+    near-coincident outlines.)"""
     if len(a) < 3 or len(b) < 3:
         return np.zeros((0, 2))
-    out = _ccw(np.asarray(a, dtype=float))
-    clip = _ccw(np.asarray(b, dtype=float))
-    for p, q in zip(clip, np.roll(clip, -1, axis=0), strict=True):
-        if len(out) == 0:
+    out = _ccw(np.asarray(a, dtype=float)).tolist()
+    clip = _ccw(np.asarray(b, dtype=float)).tolist()
+    for (px, py), (qx, qy) in zip(clip, clip[1:] + clip[:1], strict=True):
+        if not out:
             break
-        e = q - p
-        side = e[0] * (out[:, 1] - p[1]) - e[1] * (out[:, 0] - p[0])  # >= 0: inside
-        nxt, side_n = np.roll(out, -1, axis=0), np.roll(side, -1)
+        ex, ey = qx - px, qy - py
+        side = [ex * (y - py) - ey * (x - px) for x, y in out]  # >= 0: inside
         pts = []
-        for cur, sc, nx, sn in zip(out, side, nxt, side_n, strict=True):
+        n = len(out)
+        for i in range(n):
+            (cx, cy), sc = out[i], side[i]
+            (nx, ny), sn = out[(i + 1) % n], side[(i + 1) % n]
             if sc >= 0:
-                pts.append(cur)
+                pts.append((cx, cy))
             if (sc >= 0) != (sn >= 0):
                 t = sc / (sc - sn)
-                pts.append(cur + t * (nx - cur))
-        out = np.array(pts) if pts else np.zeros((0, 2))
-    return out
+                pts.append((cx + t * (nx - cx), cy + t * (ny - cy)))
+        out = pts
+    return np.array(out) if len(out) >= 3 else np.zeros((0, 2))
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -157,27 +160,47 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return inter / union if union > 0 else 0.0
 
 
+def _simplify(poly: np.ndarray, tol: float) -> np.ndarray:
+    """A convex polygon with fewer vertices (Douglas-Peucker, ``tol`` in its units)."""
+    out = cv2.approxPolyDP(poly.astype(np.float32).reshape(-1, 1, 2), tol, True).reshape(-1, 2)
+    return out.astype(float) if len(out) >= 3 else poly
+
+
+def _score(h: float, sil, nadir, above) -> tuple[float, np.ndarray]:
+    """(summed-IoU score, footprint G(h)) of a trial height ``h`` [m]."""
+    ks = [H / (H - h) for H in above]
+    g = sil[0]
+    for s, n, k in zip(sil, nadir, ks, strict=True):
+        g = _intersect(g, s)
+        g = _intersect(g, n + (s - n) / k)
+    if _area(g) <= 0:
+        return -1.0, g
+    pairs = zip(sil, nadir, ks, strict=True)
+    return float(np.mean([_iou(_hull(np.r_[g, n + k * (g - n)]), s) for s, n, k in pairs])), g
+
+
 def fit_height(views: list[_View]) -> tuple[float, np.ndarray, float]:
     """(height [m], footprint (N, 2) [m], mean IoU) of the vertical-walled object that best
-    explains the views' silhouettes (module docstring). Footprint empty when none fits."""
-    # Polygons in [mm] about the first silhouette's centre: cv2's float32 geometry.
+    explains the views' silhouettes (module docstring): a 4 mm grid over
+    :data:`HEIGHT_RANGE`, refined to 0.5 mm round its best. Footprint empty when none fits."""
+    # Polygons in [mm] about the first silhouette's centre, simplified to 0.1 mm.
     o = views[0].silhouette.mean(axis=0)
-    sil = [(v.silhouette - o) * 1e3 for v in views]
+    sil = [_simplify((v.silhouette - o) * 1e3, 0.1) for v in views]
     nadir = [(v.camera[:2] - o) * 1e3 for v in views]
     above = [v.camera[2] - v.support_z for v in views]
     best = (0.0, np.zeros((0, 2)), -1.0)
-    for h in np.arange(HEIGHT_RANGE[0], HEIGHT_RANGE[1] + 1e-9, 0.001):
-        ks = [H / (H - h) for H in above]
-        g = sil[0]
-        for s, n, k in zip(sil, nadir, ks, strict=True):
-            g = _intersect(g, s)
-            g = _intersect(g, n + (s - n) / k)
-        if _area(g) <= 0:
-            break
-        pairs = zip(sil, nadir, ks, strict=True)
-        score = np.mean([_iou(_hull(np.r_[g, n + k * (g - n)]), s) for s, n, k in pairs])
-        if score > best[2]:
-            best = (float(h), g / 1e3 + o, float(score))
+    grid = np.arange(HEIGHT_RANGE[0], HEIGHT_RANGE[1] + 1e-9, 0.004)
+    for hs in (grid, None):
+        if hs is None:
+            if best[2] < 0:
+                break
+            hs = best[0] + np.arange(-0.0035, 0.0036, 0.0005)
+        for h in hs:
+            if not HEIGHT_RANGE[0] <= h <= HEIGHT_RANGE[1]:
+                continue
+            score, g = _score(float(h), sil, nadir, above)
+            if score > best[2]:
+                best = (float(h), g / 1e3 + o, score)
     return best
 
 
