@@ -115,9 +115,18 @@ def run_object_sim(kind: str, trials: int, seed: int, window: float, empty_trial
                     failures.append({"trial": k, "object": name, "reason": det.reason})
             elif pose is not None:
                 false_pos += 1
-            failed = (with_obj and pose is None) or (not with_obj and pose is not None)
-            if save_images is not None and failed:
-                write_png(save_images / f"trial_{k:03d}.png", annotate(counts, det, name))
+            if save_images is not None:
+                text = (
+                    name
+                    if not with_obj
+                    else (
+                        f"{name}: {pos_err[-1]:.1f} mm"
+                        if pose is not None
+                        else f"{name}: {det.reason}"
+                    )
+                )
+                img = annotate(counts, det, text if with_obj else "empty", outline=True)
+                write_png(save_images / f"trial_{k:03d}.png", img)
             bar.update(1)
     per_kind = {
         name: {
