@@ -27,9 +27,17 @@ from evgrasp.envs.observation import observation_poses, servo_to
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import object_body, object_yaw
 from evgrasp.envs.world import SimScene
-from evgrasp.jobs.detect import _stats
 from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
+
+
+def _stats(values: list[float]) -> dict:
+    """Median, p95 and max of ``values`` (None each when empty)."""
+    if not values:
+        return {"median": None, "p95": None, "max": None}
+    v = np.asarray(values)
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
+            "max": float(v.max())}  # fmt: skip
 
 
 def yaw_error_deg(a: float, b: float, period: float) -> float:
