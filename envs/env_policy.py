@@ -47,14 +47,27 @@ class ScriptedEnvPolicy:
         if self.c.window_s > c.window_s + 1e-9:
             raise ControllerError(f"policy window {self.c.window_s} s > env window_s")
         self.dt, self.max_t, self.max_r = c.control_dt, c.max_translation, c.max_rotation
-        event, depth = u.camera_models()
-        self.perception = CubePerception(event, depth, c.cube_size, u.sponge_top)
+        self._env, self._cameras = u, u.camera_models()
+        self.perception = self._perception()
         self.T_tcp_flange = u.tcp_to_flange
         self.cube: CubePose | None = None
         self.reason = ""
 
+    def _perception(self):
+        """The cube's perception, or a known object's (``TransparentObjectGrasp-v0``: the
+        episode's kind and size, as a user who placed it would know them)."""
+        u, (event, depth) = self._env, self._cameras
+        shape = getattr(u, "shape", None)
+        if shape is None or shape.kind == "cube":
+            size = u.config.cube_size if shape is None else shape.width
+            return CubePerception(event, depth, size, u.sponge_top)
+        from evgrasp.perception.object_perception import ObjectPerception
+
+        return ObjectPerception(event, depth, shape, u.sponge_top)
+
     def reset(self, obs: dict) -> None:
         """Start an episode from its first observation."""
+        self.perception = self._perception()
         self.T_cmd = pose_from_quat(obs["tcp_pose"])
         self.cube, self.reason, self.phase = None, "", "observe"
         self._plan = self._script(obs)

@@ -175,6 +175,12 @@ def cmd_detect(args: argparse.Namespace) -> dict:
         raise UsageError(f"--accumulate must be positive, got {args.accumulate}")
     if args.calib and not Path(args.calib).is_file():
         raise UsageError(f"calibration file {args.calib!r} does not exist")
+    if args.recording and (
+        getattr(args, "object", "cube") != "cube" or getattr(args, "unknown", False)
+    ):
+        raise UsageError(
+            "--object / --unknown apply to --sim (a recording is searched for the cube)"
+        )
     if args.recording:
         result = run_recording(args.recording, args.calib, args.out or "detection.png",
                                args.accumulate)  # fmt: skip
