@@ -14,6 +14,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--accumulate", type=t.positive, default=2.0, help="static window [s]")
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
+    p.add_argument("--object", default="cube",
+                   help="cube, cylinder, prism, glass, random or unknown")  # fmt: skip
     _executor_args(p)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
@@ -32,6 +34,7 @@ def run(args: argparse.Namespace) -> dict:
         ray_address=args.ray_address,
         quiet=args.quiet,
         preset=args.preset,
+        object=args.object,
     )
     if not args.json:
         lo, hi = out["ci95"]

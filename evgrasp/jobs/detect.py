@@ -176,6 +176,12 @@ def cmd_detect(args: argparse.Namespace) -> dict:
         raise UsageError(f"--accumulate must be positive, got {args.accumulate}")
     if args.calib and not Path(args.calib).is_file():
         raise UsageError(f"calibration file {args.calib!r} does not exist")
+    if args.recording and (
+        getattr(args, "object", "cube") != "cube" or getattr(args, "unknown", False)
+    ):
+        raise UsageError(
+            "--object / --unknown apply to --sim (a recording is searched for the cube)"
+        )
     if args.recording:
         png = args.out or "detection.png"
         if Path(png).suffix.lower() != ".png":
@@ -195,6 +201,9 @@ def cmd_detect(args: argparse.Namespace) -> dict:
         save.mkdir(parents=True, exist_ok=True)
     from evgrasp.perception.events import get_preset
 
+    kind = getattr(args, "object", "cube")
+    if kind != "cube" or getattr(args, "unknown", False) or getattr(args, "object_size", None):
+        return _cmd_detect_object(args, kind, save)
     result = run_sim(args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
                      args.empty_trials, args.calib, save, args.quiet,
                      preset=get_preset(getattr(args, "preset", "evk1-vga")))  # fmt: skip
@@ -205,4 +214,26 @@ def cmd_detect(args: argparse.Namespace) -> dict:
               f"positives {result['false_positives']}/{result['empty_trials']}")  # fmt: skip
     if not args.quiet:
         log(f"detect: {result['seconds_per_detection']['median'] or 0:.2f} s/detection")
+    return result
+
+
+def _cmd_detect_object(args: argparse.Namespace, kind: str, save: Path | None) -> dict:
+    """``detect --sim --object KIND`` (:mod:`evgrasp.jobs.object_detect`)."""
+    from evgrasp.envs.objects import check_object_option, object_size
+    from evgrasp.jobs.object_detect import run_object_sim
+    from evgrasp.perception.events import get_preset
+
+    check_object_option(kind)
+    if args.calib:
+        raise UsageError("--calib applies to the cube only")
+    result = run_object_sim(kind, args.trials, args.seed, args.accumulate or DEFAULT_WINDOW_S,
+                            args.empty_trials, save, args.quiet,
+                            preset=get_preset(getattr(args, "preset", "evk1-vga")),
+                            unknown=args.unknown,
+                            size=object_size(kind, args.object_size))  # fmt: skip
+    if not args.json:
+        pe = result["position_error_mm"]
+        print(f"{kind}: detected {result['detected']}/{result['trials']}; position error median "
+              f"{pe['median']} mm, p95 {pe['p95']}; false positives "
+              f"{result['false_positives']}/{result['empty_trials']}")  # fmt: skip
     return result

@@ -33,9 +33,12 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return lo, hi
 
 
-def run_chunk(seeds: list[int], window: float, preset: str = "evk1-vga") -> list[dict]:
+def run_chunk(
+    seeds: list[int], window: float, preset: str = "evk1-vga", object: str = "cube"
+) -> list[dict]:
     """Episodes of ``seeds`` in one process (one world, one IK controller); ``preset``: the
-    sensor preset's name or .toml path (resolved here: a worker gets the text)."""
+    sensor preset's name or .toml path (resolved here: a worker gets the text); ``object``: the
+    kind, ``random`` or ``unknown`` (a random kind, perceived as unknown)."""
     from evgrasp.controllers.ik_controller import IKController
     from evgrasp.envs.episode import World, run_episode
     from evgrasp.perception.events import get_preset
@@ -45,7 +48,11 @@ def run_chunk(seeds: list[int], window: float, preset: str = "evk1-vga") -> list
     try:
         out = []
         for s in seeds:
-            r = run_episode(s, False, window, ik, world=world, preset=sensor)
+            unknown = object == "unknown"
+            kind = "random" if unknown else object
+            r = run_episode(
+                s, False, window, ik, world=world, preset=sensor, object=kind, unknown=unknown
+            )
             out.append(
                 {
                     k: r[k]
@@ -57,6 +64,7 @@ def run_chunk(seeds: list[int], window: float, preset: str = "evk1-vga") -> list
                         "sim_seconds",
                         "wall_seconds",
                         "collisions",
+                        "object",
                     )
                 }
             )
@@ -75,18 +83,24 @@ def evaluate(
     ray_address: str | None = None,
     quiet: bool = False,
     preset: str = "evk1-vga",
+    object: str = "cube",
 ) -> dict:
-    """Success statistics of ``episodes`` episodes from ``seed`` (see the module docstring)."""
+    """Success statistics of ``episodes`` episodes from ``seed`` (see the module docstring);
+    ``object``: a kind, ``random`` or ``unknown`` (then also ``per_kind`` rates)."""
+    from evgrasp.envs.objects import check_object_option
+
     if episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {episodes}")
+    check_object_option(object)
     from evgrasp.perception.events import get_preset
 
     get_preset(preset)  # an unknown preset is refused before any worker starts
     seeds = list(range(seed, seed + episodes))
-    chunks = [(seeds[i : i + CHUNK], window, preset) for i in range(0, episodes, CHUNK)]
+    chunks = [(seeds[i : i + CHUNK], window, preset, object) for i in range(0, episodes, CHUNK)]
     same = (f" --accumulate {window:g}" if window != 2.0 else "") + (
         f" --preset {preset}" if preset != "evk1-vga" else ""
     )
+    same += "" if object == "cube" else f" --object {object}"
     results: list[dict] = []
     t0 = time.perf_counter()
     with Progress(episodes, "evaluate", "episodes", enabled=not quiet) as bar:
@@ -108,7 +122,7 @@ def evaluate(
     succ = sum(r["success"] for r in results)
     lo, hi = wilson_interval(succ, len(results))
     failures = [r for r in results if not r["success"]]
-    return {
+    out = {
         "episodes": len(results),
         "successes": succ,
         "success_rate": succ / len(results),
@@ -132,3 +146,9 @@ def evaluate(
         "window_s": window,
         "preset": preset,
     }
+    if object != "cube":
+        from evgrasp.jobs.demo import _per_kind
+
+        out["object"] = object
+        out["per_kind"] = _per_kind(results)
+    return out
