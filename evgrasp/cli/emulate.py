@@ -24,7 +24,9 @@ def register(sub) -> None:
     )
     p.add_argument("--duration", type=t.positive, help="seconds (a picture; required there)")
     p.add_argument("--fps", type=t.positive, help="video: frame rate (required for a folder)")
-    p.add_argument("--static", type=t.non_negative, help="video: seconds the first frame is held still")
+    p.add_argument(
+        "--static", type=t.non_negative, help="video: seconds the first frame is held still"
+    )
     p.add_argument(
         "--substep-fraction",
         type=t.positive,
