@@ -1,4 +1,5 @@
-"""Optional compiled decoders (``pip install 'evgrasp[fast]'`` brings numba).
+"""Optional compiled decoders (``pip install 'evgrasp[fast]'`` brings numba); the emulator's
+compiled signal path (:mod:`.signal_kernel`) uses the same switch.
 
 The numpy decoders in :mod:`.evt2` and :mod:`.evt3` define the behaviour; these produce
 identical output (tests compare them) about 5-30x faster. numba is imported on first use
@@ -19,9 +20,14 @@ from evgrasp.perception.events.types import EVENT_DTYPE, concat_events
 _HIGH_RANGE = 1 << 28
 
 
+def installed() -> bool:
+    """True when numba is importable."""
+    return importlib.util.find_spec("numba") is not None
+
+
 def available() -> bool:
     """True when numba is installed and not disabled by ``EVGRASP_NO_NUMBA``."""
-    return not os.environ.get("EVGRASP_NO_NUMBA") and importlib.util.find_spec("numba") is not None
+    return not os.environ.get("EVGRASP_NO_NUMBA") and installed()
 
 
 @functools.cache

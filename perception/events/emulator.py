@@ -138,6 +138,8 @@ class EventEmulator:
         self._leak = self._leak_dark  # leak of the present photocurrent, set by _rates
         self.fast = accel.available() if fast is None else bool(fast)
         self._fast = None
+        if self.fast and not accel.installed():
+            raise EventError("fast=True needs numba: pip install 'evgrasp[fast]'")
         if self.fast:
             from evgrasp.perception.events.signal_kernel import FastSignal
 
