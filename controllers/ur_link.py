@@ -85,13 +85,16 @@ class _Link:
             self.fault, self.lost = problem, lost
             self._stop_due = not lost
 
-    def stop_if_due(self) -> None:
+    def stop_if_due(self) -> bool:
+        """The stop request of a latched fault; False if it was unconfirmed."""
         if self._stop_due:
             self._stop_due = False
-            self.stop(end_script=True)
+            return self.stop(end_script=True)
+        return True
 
-    def stop(self, end_script: bool) -> None:
-        """servoStop + stopJ (+ stopScript); the first failure ends the sequence.
+    def stop(self, end_script: bool) -> bool:
+        """servoStop + stopJ (+ stopScript); the first failure ends the sequence. Returns
+        whether the stop was confirmed (a lost link counts: nothing more can be sent).
 
         While the robot is protective- or emergency-stopped, ur_rtde's servoStop gives up
         waiting for the script's answer and returns False; when the script was not ready for
@@ -99,7 +102,7 @@ class _Link:
         under load, now and then no stop request arrived). An unconfirmed stop is therefore
         followed by ``stop`` over the dashboard, which ends the program either way."""
         if self.ctrl is None:
-            return
+            return True
         c = self.ctrl
         calls = [c.servoStop, lambda: c.stopJ(2.0)] + ([c.stopScript] if end_script else [])
         for call in calls:
@@ -109,11 +112,10 @@ class _Link:
             except Exception:
                 break
         else:
-            return
-        if not self.lost:
-            reply = dashboard_stop(self.s.host)
-            print(f"robot link: stop request unconfirmed over RTDE; dashboard stop: {reply}",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            return True
+        # This process may not open connections (the seccomp lock): the parent sends the
+        # dashboard stop when it hears "unconfirmed" (or the fault).
+        return self.lost
 
     def state(self) -> tuple[list[float], list[float]]:
         return list(self.recv.getActualQ()), list(self.recv.getActualQd())
@@ -171,8 +173,7 @@ class _Link:
                     return ("fault", self.fault, self.lost)
                 return ("ok", None)
             if kind == "stop":
-                self.stop(end_script=False)
-                return ("ok", None)
+                return ("ok", None if self.stop(end_script=False) else UNCONFIRMED)
         except _Latched:
             return ("fault", self.fault, self.lost)
         return ("error", f"unknown robot link request {kind!r}")
@@ -211,16 +212,18 @@ class _Link:
         with contextlib.suppress(OSError):
             self.conn.send(("fault", self.fault, self.lost))
 
-    def close(self) -> None:
-        """Stop the script (if healthy) and disconnect; nothing is called over a lost link."""
-        self.stop_if_due()
+    def close(self) -> bool:
+        """Stop the script (if healthy) and disconnect; nothing is called over a lost link.
+        Returns whether the stop was confirmed."""
+        confirmed = self.stop_if_due()
         if self.fault is None:
-            self.stop(end_script=True)
+            confirmed = self.stop(end_script=True) and confirmed
         if not self.lost:
             for iface in (self.ctrl, self.recv):
                 if iface is not None:
                     with contextlib.suppress(Exception):
                         iface.disconnect()
+        return confirmed
 
     IDLE_POLL_S = 0.01
     """How often the link checks health while the parent sends nothing [s]."""
@@ -234,9 +237,9 @@ class _Link:
                 return
             if msg is not None:
                 if msg[0] == "close":
-                    self.close()
+                    confirmed = self.close()
                     with contextlib.suppress(OSError):
-                        self.conn.send(("ok", None))
+                        self.conn.send(("ok", None if confirmed else UNCONFIRMED))
                     return
                 reply = self.handle(msg[0], tuple(msg[1:]))
                 try:
@@ -301,6 +304,11 @@ def _connect_and_serve(conn, s: UrRtdeConfig, execute: bool) -> None:
 
 
 # ------------------------------------------------------------------------- parent side
+UNCONFIRMED = "unconfirmed"
+"""The link's answer to ``stop`` / ``close`` when the stop request was not confirmed: the
+parent then stops over the dashboard (the link process may not open connections)."""
+
+
 def dashboard_stop(host: str, timeout_s: float = 1.0) -> str:
     """Send ``stop`` to the controller's dashboard server; returns its answer or the error."""
     try:
@@ -380,12 +388,15 @@ class UrLink:
             self._abandon(f"the robot link process died ({self._exit()}) before {kind}")
         reply = self._answer(kind, self.REPLY_TIMEOUT_S.get(kind, 1.0))
         if reply[0] == "ok":
+            if kind == "stop" and reply[1] == UNCONFIRMED:
+                self._dashboard_stop("stop request unconfirmed over RTDE")
+                return None
             return reply[1]
         if reply[0] == "fault":
             self.fault, self.link_lost = reply[1], bool(reply[2])
             # Belt and braces: the link's own stop request can block (a stalled stream) or
             # be impossible (a lost link); the dashboard is a separate connection.
-            self.dashboard_reply = dashboard_stop(self.settings.host)
+            self._dashboard_stop(self.fault)
             raise RobotFault(self.fault)
         raise ControllerError(reply[1])
 
@@ -398,6 +409,12 @@ class UrLink:
         self._abandon(f"the robot link did not answer {what} within {timeout_s:g} s")
         raise AssertionError  # unreachable: _abandon raises
 
+    def _dashboard_stop(self, why: str) -> None:
+        """``stop`` over the dashboard; its answer is kept (``dashboard_reply``) and logged."""
+        self.dashboard_reply = dashboard_stop(self.settings.host)
+        print(f"robot link: {why}; dashboard stop: {self.dashboard_reply}",
+              file=sys.stderr, flush=True)  # fmt: skip
+
     def _exit(self) -> str:
         self._proc.join(1.0)
         return _exit_description(self._proc.exitcode)
@@ -408,7 +425,7 @@ class UrLink:
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(2.0)
-        self.dashboard_reply = dashboard_stop(self.settings.host)
+        self._dashboard_stop(problem)
         raise RobotFault(problem)
 
     def close(self) -> None:
@@ -422,13 +439,22 @@ class UrLink:
             wait_s = 5.0 if self.fault is None else 2.0
             with contextlib.suppress(OSError, EOFError, ValueError):
                 self._conn.send(("close",))
-                self._conn.poll(wait_s)
+                # Its answer (after any fault it reported meanwhile) says if the stop held.
+                while self._conn.poll(wait_s):
+                    reply = self._conn.recv()
+                    if reply[0] == "fault" and self.fault is None:
+                        self.fault, self.link_lost = reply[1], bool(reply[2])
+                        self._dashboard_stop(self.fault)
+                    elif reply[0] == "ok":
+                        if reply[1] == UNCONFIRMED and self.dashboard_reply is None:
+                            self._dashboard_stop("stop request unconfirmed over RTDE")
+                        break
             self._proc.join(wait_s)
             if self._proc.is_alive():
                 self._proc.kill()
                 self._proc.join(2.0)
                 if self.fault is None:
-                    self.dashboard_reply = dashboard_stop(self.settings.host)
+                    self._dashboard_stop("the robot link did not close")
         self._conn.close()
         self._proc.close()
         self._proc = None

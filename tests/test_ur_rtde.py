@@ -159,11 +159,15 @@ def test_protective_stop_aborts_within_100ms_and_sends_nothing_more(emulator, tm
     try:
         _wait_for_servo(emulator, run)
         assert emulator.ask("evgrasp fault protective_stop") == "ok"
-        out, _ = run.communicate(timeout=30)
+        out, err = run.communicate(timeout=30)
     finally:
         run.kill()
     res = json.loads(out.strip().splitlines()[-1])
     assert not res["success"] and "protective stop" in res["reason"]
+    # stderr and the JSON tell the same dashboard stop (the link process, which may not open
+    # connections, logged "dashboard unreachable" while the JSON said "Stopped").
+    assert "dashboard unreachable" not in (err or "")
+    assert res["dashboard_stop"] == "Stopped" and "dashboard stop: Stopped" in (err or "")
     time.sleep(0.5)
     st = emulator.status()
     print(f"stop request {st['stop_latency_ms']:.1f} ms after the protective stop")
@@ -273,6 +277,11 @@ def _assert_clean_fault(rc, res, err, before, after, fault: str) -> None:
         assert res.get("dashboard_stop") == "Stopped"
     if fault == "protective_stop":
         assert "protective stop" in res["reason"]
+        # stderr and the JSON tell the same dashboard stop (the link process, which may not
+        # open connections, said "dashboard unreachable" while the JSON said "Stopped").
+        assert "dashboard unreachable" not in err
+        if "dashboard_stop" in res:
+            assert f"dashboard stop: {res['dashboard_stop']}" in err
         assert after["stop_latency_ms"] is not None and after["stop_latency_ms"] < 100
         assert after["commands_after_stop"] == 0
     if fault == "stall":
@@ -410,7 +419,7 @@ def test_bad_config_is_a_one_line_error(tmp_path, edit, message):
 def test_bad_config_values_never_reach_the_robot(emulator, tmp_path, robot):
     cfg = _config(tmp_path, emulator.host, **robot)
     rc, res, err = _run(cfg, "--execute", "--yes", timeout=120)
-    assert rc == 2 and res is None, err
+    assert rc == 2 and res["outcome"] == "refused" and res["exit_code"] == 2, err
     key = next(iter(robot))
     assert f"[robot] {key}" in err and "out of range" in err and len(err.strip().splitlines()) == 1
     st = emulator.status()
@@ -418,8 +427,9 @@ def test_bad_config_values_never_reach_the_robot(emulator, tmp_path, robot):
 
 
 def test_missing_config_and_unarmed_execute(tmp_path):
-    rc, _, err = _run(tmp_path / "nope.toml", timeout=120)
+    rc, res, err = _run(tmp_path / "nope.toml", timeout=120)
     assert rc == 2 and "does not exist" in err
+    assert res["outcome"] == "refused" and "does not exist" in res["error"]
     cfg = _config(tmp_path, "127.0.0.250", armed=False)
     rc, _, err = _run(cfg, "--execute", "--yes", timeout=120)
     assert rc == 2 and "armed" in err
