@@ -265,10 +265,11 @@ def test_reconstruct_never_overwrites_its_input(tmp_path) -> None:
         ["reconstruct", "--sim", "--images", "{tmp}", "--out", "{tmp}", "--durations", "1"],
         ["calibrate", "--recordings", "{rec}", "--out", "{rec}"],
         ["demo", "--video", "{tmp}/x.avi"],
+        ["sensor", "fit", "{rec}:20", "--out", "{tmp}/cam.toml", "--report", "{rec}"],
     ],
     ids=["convert-onto-input", "accumulate-onto-input", "accumulate-jpg", "detect-onto-input",
          "detect-jpg", "sim-grids-into-images", "calib-onto-input",
-         "demo-avi"],
+         "demo-avi", "sensor-report-onto-input"],
 )  # fmt: skip
 def test_outputs_never_overwrite_inputs_nor_lie_about_format(tmp_path, capsys, argv) -> None:
     from evgrasp.perception.events.io import write_events

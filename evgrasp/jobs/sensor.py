@@ -103,6 +103,10 @@ def cmd_fit(args: argparse.Namespace) -> dict:
         raise UsageError(f"--card-reflectance must be in (0, 1], got {args.card_reflectance}")
     base = get_preset(args.base_preset)
     specs = [parse_rec_lux(s) for s in args.recordings]
+    from evgrasp.jobs.outputs import refuse_overwrite
+
+    report_path = args.report or str(Path(args.out).with_suffix(".png"))
+    refuse_overwrite([args.out, report_path], [*(p for p, _ in specs), args.dark])
     recs = []
     for path, lux in specs:
         stats = read_stats(path, base, args.quiet)
