@@ -114,13 +114,14 @@ def test_held_rates_are_installed_for_substeps_only() -> None:
     preset = small_preset()
     rng = np.random.default_rng(2)
     base = PrintFrames(64, 48)(texture(rng, 48, 64) / 255.0)
-    em = EventEmulator(preset, scene_lux=30.0, seed=0, distortion=False)
+    # The numpy signal path (the compiled one recomputes only changed pixels' hazards itself).
+    em = EventEmulator(preset, scene_lux=30.0, seed=0, distortion=False, fast=False)
     calls = {"n": 0}
     original = em._rates
 
-    def counting(lam):
+    def counting(lam, log_lam=None):
         calls["n"] += 1
-        return original(lam)
+        return original(lam, log_lam)
 
     em._rates = counting  # the held rates wrap this one
     stats = VideoStats()

@@ -300,10 +300,12 @@ class _HeldRates:
         return self
 
     def hold(self, lam: np.ndarray) -> None:
+        if getattr(self.em, "_fast", None) is not None:
+            return  # the compiled path recomputes only the changed pixels' hazards itself
         held = self.compute(lam)
         leak = self.em._leak
 
-        def rates(_lam):
+        def rates(_lam, _log_lam=None):
             self.calls += 1
             self.em._leak = leak
             return held
