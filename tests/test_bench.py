@@ -18,7 +18,7 @@ SMALL = {
                  ["static_20s_vga_s", "static_speedup_vs_reference", "signal_over_render"]),
     "io": (["--repeat", "1", "--io-events", "20000", "--large-events", "0", "--sample", "none.raw"],
            ["synthetic_evt2"]),
-    "env": (["--repeat", "1", "--steps", "20", "--event-steps", "4"],
+    "env": (["--repeat", "1", "--steps", "20", "--event-steps", "4", "--vector-envs", "2"],
             ["state_ee_steps_per_s", "state_joint_steps_per_s"]),
     "dataset": (["--samples", "2", "--episodes", "0"],
                 ["local_1_samples_per_s", "local_2_samples_per_s", "scaling_2_workers"]),

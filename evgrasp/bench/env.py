@@ -223,7 +223,9 @@ def bench_env(args: argparse.Namespace) -> dict:
     log(f"bench: 2 envs sync {sync:.0f} steps/s, async {asyn:.0f} ({asyn / sync:.2f}x)")
     # Batched: 2 workers (this process and one other) stepping 8 and 16 environments, one
     # message per worker and step.
-    for n_envs in (8, 16):
+    envs_n = getattr(args, "vector_envs", None)
+    sizes = (8, 16) if envs_n is None else (envs_n,)
+    for n_envs in sizes:
         sync = _vector_steps_per_s("sync", n_envs, max(n // n_envs, 20))
         batched = _vector_steps_per_s("batched", n_envs, max(n // n_envs, 20))
         out[f"vector_sync_{n_envs}_steps_per_s"] = sync
@@ -231,7 +233,7 @@ def bench_env(args: argparse.Namespace) -> dict:
         out[f"batched_{n_envs}_speedup_2_workers"] = batched / sync
         log(f"bench: {n_envs} envs sync {sync:.0f} steps/s, batched {batched:.0f} "
             f"({batched / sync:.2f}x)")  # fmt: skip
-    out["batched_speedup_2_workers"] = out["batched_16_speedup_2_workers"]
+    out["batched_speedup_2_workers"] = out[f"batched_{sizes[-1]}_speedup_2_workers"]
     # Events mode: steps cost ~30-80 ms, so the pipes' overhead no longer dominates.
     n_ev = max(4, args.event_steps // 2)
     sync = _vector_steps_per_s("sync", 2, n_ev, "events")
@@ -239,9 +241,11 @@ def bench_env(args: argparse.Namespace) -> dict:
     out.update(events_vector_sync_2_steps_per_s=sync, events_vector_async_2_steps_per_s=asyn,
                events_async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: events 2 envs sync {sync:.1f} steps/s, async {asyn:.1f} ({asyn / sync:.2f}x)")
-    sync = _vector_steps_per_s("sync", 8, n_ev, "events")
-    batched = _vector_steps_per_s("batched", 8, n_ev, "events")
-    out.update(events_vector_sync_8_steps_per_s=sync, events_vector_batched_8_steps_per_s=batched,
-               events_batched_speedup_2_workers=batched / sync)  # fmt: skip
-    log(f"bench: events 8 envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
+    k = sizes[0]
+    sync = _vector_steps_per_s("sync", k, n_ev, "events")
+    batched = _vector_steps_per_s("batched", k, n_ev, "events")
+    out[f"events_vector_sync_{k}_steps_per_s"] = sync
+    out[f"events_vector_batched_{k}_steps_per_s"] = batched
+    out["events_batched_speedup_2_workers"] = batched / sync
+    log(f"bench: events {k} envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
     return out

@@ -17,6 +17,8 @@ def register(sub) -> None:
     p.add_argument("--frames", type=t.count(2), default=40)
     p.add_argument("--steps", type=t.count(), default=2000, help="state-mode steps (env)")
     p.add_argument("--event-steps", type=t.count(), default=50, help="events-mode steps (env)")
+    p.add_argument("--vector-envs", type=t.count(2), default=None,
+                   help="env: one batched vector size, not 8 and 16 (quick)")  # fmt: skip
     p.add_argument("--skip-memory", action="store_true")
     p.add_argument(
         "--run60-sensor-lux", type=t.positive, default=0.2, help="uniform field of the 60 s run"
