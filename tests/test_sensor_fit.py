@@ -219,9 +219,11 @@ def test_fit_recovers_the_camera(fitted) -> None:
     # when that leak is small at 1000 lux) is held, with what would identify it.
     assert set(fit["held"]) <= {"leak_photo_sigma", "photo_silent_fraction", "tail_sigma"}
     assert all(h["identify_with"] and h["reason"] for h in fit["held"].values())
-    # The dark leak's mean shares the fast pixels with the tail population: 15 %.
+    # The dark leak shares the fast pixels with the tail population (a few hundred pixels
+    # here): 15 % and 30 %.
     tol = {"noise_bandwidth_max": 0.10, "noise_exponent": 0.10, "theta_ratio": 0.10,
-           "leak_rate": 0.15, "leak_photo": 0.10, "tail_sigma": 0.35}  # fmt: skip
+           "leak_rate": 0.15, "leak_photo": 0.10, "tail_fraction": 0.30, "tail_rate": 0.30,
+           "tail_sigma": 0.35}  # fmt: skip
     for k in ("noise_bandwidth_max", "noise_exponent", "theta_ratio", "leak_rate", "leak_photo",
               "noise_gain_sigma", "leak_sigma", "tail_fraction", "tail_rate"):  # fmt: skip
         assert fit["fitted"][k] == pytest.approx(truth[k], rel=tol.get(k, 0.20)), k
@@ -461,8 +463,8 @@ def test_full_recovery_five_cameras(tmp_path) -> None:
         assert err[k] <= 0.10, k
     assert err["leak_rate"] <= 0.15  # it shares the fast pixels with the tail population
     # A parameter is either recovered or held (with its reason) for that camera.
-    limits = {"noise_gain_sigma": 0.20, "leak_photo_sigma": 0.20, "tail_fraction": 0.20,
-              "tail_rate": 0.20, "photo_silent_fraction": 0.25, "tail_sigma": 0.35}  # fmt: skip
+    limits = {"noise_gain_sigma": 0.20, "leak_photo_sigma": 0.20, "tail_fraction": 0.30,
+              "tail_rate": 0.30, "photo_silent_fraction": 0.25, "tail_sigma": 0.35}  # fmt: skip
     for k, lim in limits.items():
         assert err.get(k, 0.0) <= lim, k
     assert r["min_hot_recall"] >= 0.95

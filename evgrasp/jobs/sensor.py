@@ -31,6 +31,17 @@ UNCERTAINTY_METHOD = (
 )
 
 
+def model_error(goodness: dict) -> dict:
+    """The model's own error at the fitted levels, which widens every prediction interval:
+    the largest relative mean-rate error (at least 3 %) and the largest active-fraction error
+    (at least 0.01)."""
+    rate = max([abs(g[k]) for g in goodness.values()
+                for k in ("mean_on_rel_err", "mean_off_rel_err")] + [0.03])  # fmt: skip
+    active = max([abs(g["active_fraction_fitted"] - g["active_fraction_measured"])
+                  for g in goodness.values()] + [0.01])  # fmt: skip
+    return {"model_error_rate": rate, "model_error_active": active}
+
+
 def parse_rec_lux(text: str) -> tuple[str, float]:
     """``PATH:LUX`` (split at the last colon) -> (path, lux)."""
     path, sep, lux = text.rpartition(":")
@@ -123,7 +134,8 @@ def cmd_fit(args: argparse.Namespace) -> dict:
                   "free": res.free, "x": [float(v) for v in res.x],
                   "cov": [float(v) for v in res.cov.ravel()], "held": held_names,
                   "held_lo": [res.held[k]["prior"][0] for k in held_names],
-                  "held_hi": [res.held[k]["prior"][1] for k in held_names]}  # fmt: skip
+                  "held_hi": [res.held[k]["prior"][1] for k in held_names],
+                  **model_error(res.goodness)}  # fmt: skip
     write_preset(args.out, res.preset, base_name, provenance)
     report = Path(args.report) if args.report else Path(args.out).with_suffix(".png")
     _report_png(report, recs, res)
@@ -186,7 +198,7 @@ def cmd_check(args: argparse.Namespace) -> dict:
     s_lux = sensor_lux_of(lux, args, preset)
     predicted = predict(preset, s_lux, stats.duration_s, seed=args.seed)
     model, interval = predict_interval(preset, fit_table(args.preset), s_lux, stats.duration_s,
-                                       seed=args.seed)  # fmt: skip
+                                       seed=args.seed, emulated=predicted)  # fmt: skip
     margin = sampling_margin(measured, stats.counts)
     within = {k: bool(interval[k][0] - margin[k] <= measured[k] <= interval[k][1] + margin[k])
               for k in INTERVAL_STATS}  # fmt: skip

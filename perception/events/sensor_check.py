@@ -158,10 +158,13 @@ def model_stats(preset: SensorPreset, p, sensor_lux: float, duration_s: float,
 
 
 def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duration_s: float,
-                     seed: int = 0, draws: int = INTERVAL_DRAWS) -> tuple[dict, dict]:  # fmt: skip
+                     seed: int = 0, draws: int = INTERVAL_DRAWS,
+                     emulated: dict | None = None) -> tuple[dict, dict]:  # fmt: skip
     """The model's best estimate and 90 % interval ``[lo, hi]`` of each of
     :data:`INTERVAL_STATS`, propagating the fit's uncertainty and the held parameters' prior
-    ranges (:func:`parameter_draws`). The interval always contains the best estimate. (The
+    ranges (:func:`parameter_draws`), widened by the model's own error at the fitted levels
+    (``fit``'s ``model_error_rate`` / ``model_error_active``; 3 % and 0.01 without a fit). The
+    interval always contains the best estimate and the ``emulated`` prediction. (The
     prediction is the population's expectation; a check recording's own sampling spread is
     small beside it for a sensor of thousands of pixels.)"""
     from evgrasp.perception.events.sensor_fit import TailModel
@@ -171,11 +174,20 @@ def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duratio
     rng = np.random.default_rng([seed, 90])
     rows = [model_stats(preset, p, sensor_lux, duration_s, model)
             for p in parameter_draws(preset, fit, draws, rng)]  # fmt: skip
+    e_rate = float(fit.get("model_error_rate", 0.03))
+    e_frac = float(fit.get("model_error_active", 0.01))
     interval = {}
     for k in INTERVAL_STATS:
         v = np.array([r[k] for r in rows])
         lo, hi = np.percentile(v, [5, 95])
-        interval[k] = [float(min(lo, best[k])), float(max(hi, best[k]))]
+        lo, hi = min(lo, best[k]), max(hi, best[k])
+        if emulated is not None and k in emulated:
+            lo, hi = min(lo, emulated[k]), max(hi, emulated[k])
+        if k == "mean_rate_hz":
+            lo, hi = lo * (1 - e_rate), hi * (1 + e_rate)
+        else:
+            lo, hi = max(lo - e_frac, 0.0), min(hi + e_frac, 1.0)
+        interval[k] = [float(lo), float(hi)]
     return best, interval
 
 
