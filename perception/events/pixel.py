@@ -47,6 +47,10 @@ One pixel, following the DVS / Prophesee pixel (Lichtsteiner et al. 2008; Posch 
   rest).
 * **Hot pixels**: a small fraction with a large extra ON hazard (ON only, as measured), the
   same pixels at every illuminance (fixed per sensor instance, or listed in the preset).
+* **Populations** (fixed per sensor instance, drawn after everything else so that a preset
+  without them keeps its sensors): a fast-leak tail (an extra, light-independent dark leak on
+  a fraction of the pixels: ON only, nearly periodic), pixels without the light-driven leak
+  (silent in bright light) and dead pixels, as a real Gen3 sensor's per-pixel statistics show.
 
 :func:`simulate_reference` steps this model in small time steps and defines its meaning; the
 fast paths (:mod:`evgrasp.perception.events.static` and the signal path of the emulator) sample
