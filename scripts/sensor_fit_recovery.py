@@ -149,7 +149,10 @@ def main() -> None:
                 "prediction": chk["errors"],
                 "within_interval": chk["within_interval"],
                 "mean_rate_interval_ratio": (chk["predicted_interval"]["mean_rate_hz"][1]
-                                             / chk["predicted_interval"]["mean_rate_hz"][0]),
+                                             / max(chk["predicted_interval"]["mean_rate_hz"][0],
+                                                   1e-300)),
+                "predicted_interval": chk["predicted_interval"],
+                "fitted": fit["fitted"],
                 "predicted": chk["predicted"],
                 "measured": chk["measured"],
             })  # fmt: skip

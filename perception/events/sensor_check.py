@@ -139,6 +139,8 @@ def model_stats(preset: SensorPreset, p, sensor_lux: float, duration_s: float,
     model = model or TailModel(preset)
     lam = sensor_lux * preset.optics.electrons_per_lux + preset.pixel.dark_current
     pop = model.population(p, lam, duration_s, truncate=True)
+    if not pop.w.sum() > 0:  # every virtual pixel above leak_max: the untruncated law
+        pop = model.population(p, lam, duration_s)
     on, off = pop.means()
     n_pix = preset.width * preset.height
     if preset.hot_pixels:
@@ -179,7 +181,8 @@ def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duratio
     interval = {}
     for k in INTERVAL_STATS:
         v = np.array([r[k] for r in rows])
-        lo, hi = np.percentile(v, [5, 95])
+        v = v[np.isfinite(v)]
+        lo, hi = np.percentile(v, [5, 95]) if v.size else (best[k], best[k])
         lo, hi = min(lo, best[k]), max(hi, best[k])
         if emulated is not None and k in emulated:
             lo, hi = min(lo, emulated[k]), max(hi, emulated[k])
