@@ -231,3 +231,21 @@ def test_object_env_check_events_mode() -> None:
     env = gym.make(OBJECT_ENV_ID, obs_mode="events")
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
+
+
+@pytest.mark.slow
+def test_scripted_env_policy_grasps_a_glass_through_the_env_api() -> None:
+    import gymnasium as gym
+
+    import evgrasp  # noqa: F401
+    from evgrasp.envs.env_policy import ScriptedEnvPolicy, run_env_episode
+    from evgrasp.envs.registration import OBJECT_ENV_ID
+
+    env = gym.make(OBJECT_ENV_ID, object="glass", obs_mode="events", event_size=(640, 480),
+                   depth_size=(424, 240))  # fmt: skip
+    try:
+        r = run_env_episode(env, ScriptedEnvPolicy(env), seed=0)
+    finally:
+        env.close()
+    assert r["success"], r
+    assert r["position_error_mm"] <= 3.0
