@@ -55,8 +55,15 @@ class ObjectPose:
 
     @property
     def grasp_yaw(self) -> float:
-        """Direction the fingers close along, [rad] about base z (the object's x axis)."""
-        return float(self.yaw)
+        """Direction the fingers close along, [rad] about base z in [-pi/2, pi/2): the object's
+        x axis, either way round (the parallel gripper is symmetric under a half turn; the
+        smaller turn of the wrist keeps the approach within the arm's reach)."""
+        return closing_yaw(self.yaw)
+
+
+def closing_yaw(yaw: float) -> float:
+    """A closing direction [rad] modulo pi, in [-pi/2, pi/2)."""
+    return float((yaw + math.pi / 2) % math.pi - math.pi / 2)
 
 
 def rotation_z(yaw: float) -> np.ndarray:

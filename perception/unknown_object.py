@@ -36,7 +36,7 @@ import numpy as np
 from evgrasp.core.camera import CameraModel
 from evgrasp.perception.cube_detection import CubeDetection
 from evgrasp.perception.cube_perception import CubePerception
-from evgrasp.perception.object_detection import detect_object
+from evgrasp.perception.object_detection import closing_yaw, detect_object
 from evgrasp.perception.object_shapes import (
     GRIPPER_MAX_WIDTH,
     PAD_CLEARANCE,
@@ -88,8 +88,9 @@ class UnknownObjectEstimate:
 
     @property
     def grasp_yaw(self) -> float:
-        """Direction the fingers close along [rad]."""
-        return self.yaw
+        """Direction the fingers close along [rad], in [-pi/2, pi/2) (see
+        :attr:`ObjectPose.grasp_yaw`)."""
+        return closing_yaw(self.yaw)
 
 
 @dataclass
