@@ -36,6 +36,8 @@ def test_the_readme_has_its_snippets() -> None:
 
 @pytest.mark.parametrize("code", SNIPPETS, ids=[f"snippet{i}" for i in range(len(SNIPPETS))])
 def test_readme_snippet_runs_as_a_script(tmp_path, code) -> None:
+    if "stable_baselines3" in code:
+        pytest.importorskip("stable_baselines3")  # the `rl` extra
     if "evgrasp.datasets.open" in code:
         made = subprocess.run(
             [sys.executable, "-m", "evgrasp.cli", "dataset", "generate", "--out", "data",

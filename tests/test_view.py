@@ -46,7 +46,9 @@ def test_view_with_a_display_glfw_cannot_open_is_one_line_exit_2(tmp_path: Path)
 
 
 def test_view_object_choices_come_from_one_list(tmp_path: Path) -> None:
-    assert "cube" in OBJECT_KINDS
+    from evgrasp.envs.objects import CHOICES
+
+    assert OBJECT_KINDS == CHOICES  # the viewer offers the whole object set
     out = _view(tmp_path, _no_display(), "--object", "no-such-object")
     assert out.returncode == 2 and "invalid choice" in out.stderr
     for kind in OBJECT_KINDS:

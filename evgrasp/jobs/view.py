@@ -24,8 +24,9 @@ import numpy as np
 
 from evgrasp.core.errors import UsageError
 
-OBJECT_KINDS: tuple[str, ...] = ("cube",)
-"""What ``--object`` accepts (the one list: the CLI's choices come from here)."""
+OBJECT_KINDS: tuple[str, ...] = ("cube", "cylinder", "prism", "glass", "random")
+"""What ``--object`` accepts: the object set of :data:`evgrasp.envs.objects.CHOICES` (kept as
+text here so that ``evgrasp --help`` imports no MuJoCo; a test checks they agree)."""
 
 OVERLAY_WIDTH = 320
 """Largest width of the event image in the viewer's corner [px] (at most half the scene's
@@ -100,7 +101,9 @@ def cmd_view(args: argparse.Namespace) -> None:
         raise UsageError(f"MuJoCo's viewer is not available: {exc}") from exc
     from evgrasp.envs.world import SimScene
 
-    scene = SimScene.random(args.seed)
+    from evgrasp.envs.episode import sample_options
+
+    scene = SimScene.build(sample_options(np.random.default_rng(args.seed), args.object))
     counts = _accumulate(scene, args.window, args.seed) if args.window else None
     model, data = scene.model, scene.data
     before = set(threading.enumerate())
