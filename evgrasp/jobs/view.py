@@ -99,9 +99,8 @@ def cmd_view(args: argparse.Namespace) -> None:
         import mujoco.viewer
     except ImportError as exc:
         raise UsageError(f"MuJoCo's viewer is not available: {exc}") from exc
-    from evgrasp.envs.world import SimScene
-
     from evgrasp.envs.episode import sample_options
+    from evgrasp.envs.world import SimScene
 
     scene = SimScene.build(sample_options(np.random.default_rng(args.seed), args.object))
     counts = _accumulate(scene, args.window, args.seed) if args.window else None
