@@ -26,6 +26,7 @@ SMALL = {
                     ["evk1-vga", "prophesee-hd"]),
     "demo": (["--demo-episodes", "1"], ["no_video_x_real_time", "video_x_real_time"]),
     "sensor": (["--sensor-seconds", "6"], ["fit_wall_s", "fitted", "events"]),
+    "video": (["--frames", "2"], ["runs", "peak_growth_mb"]),
 }  # fmt: skip
 
 
