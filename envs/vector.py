@@ -27,6 +27,7 @@ from gymnasium.vector.utils import batch_space
 from evgrasp.core.workers import worker_env
 from evgrasp.envs.errors import EnvError
 from evgrasp.envs.registration import ENV_ID
+from evgrasp.perception.events.signal_kernel import kernel_threads
 
 
 class _EnvGroup:
@@ -168,7 +169,10 @@ class BatchedVectorEnv(VectorEnv):
             conn.send((cmd, part))
         mine = []
         if local:
-            mine = [self._local.reset(*parts[0]) if cmd == "reset" else self._local.step(parts[0])]
+            # One kernel thread here, as in each worker: the workers have the other cores.
+            with kernel_threads(1 if self._conns else 1 << 16):
+                step = self._local.reset if cmd == "reset" else self._local.step
+                mine = [step(*parts[0]) if cmd == "reset" else step(parts[0])]
         return mine + [self._recv(conn) for conn in self._conns]
 
     def _recv(self, conn):

@@ -106,3 +106,22 @@ def test_event_window_pools_and_forgets() -> None:
     np.add.at(want, (c, y // f, x // f), 1)
     assert np.array_equal(win.counts(), want)
     assert win.counts().dtype == np.uint16
+
+
+def test_parallel_kernels_give_the_serial_kernels_events() -> None:
+    """The kernels split the pixels into one slice per thread and join the lists in order:
+    one thread and two give the same events, in the same order, bit for bit (slices that
+    overflow the event buffers included: the first call's buffer is smaller than a step)."""
+    import numba
+
+    from evgrasp.perception.events.signal_kernel import kernel_threads
+
+    preset = _preset("evk1-vga", 320, 240)
+    frames = _frames(320, 240, 5)
+    with kernel_threads(1):
+        one = _run(preset, frames, fast=True)
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    two = _run(preset, frames, fast=True)
+    assert max(len(e) for e in one) > 1 << 16  # a step overflowed the first buffer
+    for a, b in zip(one, two, strict=True):
+        assert np.array_equal(a, b)

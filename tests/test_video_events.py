@@ -133,6 +133,29 @@ def test_held_rates_are_installed_for_substeps_only() -> None:
     assert "_rates" in em.__dict__  # our counting hook, restored after the sub-steps
 
 
+def test_compiled_substeps_hold_the_hazards_as_the_numpy_path_does() -> None:
+    """Sub-steps of a moving video on the compiled path (hazards held by the kernels'
+    caches) against the numpy path (held by the ``_rates`` hook): the same events on >= 99 %
+    of them, counts per polarity within 1 %."""
+    pytest.importorskip("numba")
+    preset = small_preset(96, 72)
+    rng = np.random.default_rng(4)
+    base = PrintFrames(96, 72)(texture(rng, 72, 96) / 255.0)
+    frames = [np.roll(base, 4 * k, axis=1) for k in range(5)]
+    runs = []
+    for fast in (False, True):
+        em = EventEmulator(preset, scene_lux=30.0, seed=1, distortion=False, fast=fast)
+        stats = VideoStats()
+        runs.append(np.concatenate(list(emulate_frames(em, iter(frames), 25.0, stats=stats))))
+        assert stats.substeps > 2 * (len(frames) - 1)  # sub-steps, held hazards
+    ref, got = runs
+    assert len(ref) > 2000
+    assert abs(len(got) - len(ref)) <= 0.01 * len(ref)
+    assert abs(int(got["p"].sum()) - int(ref["p"].sum())) <= 0.01 * len(ref)
+    n = min(len(ref), len(got))
+    assert np.mean(ref[:n] == got[:n]) >= 0.99
+
+
 def test_moving_video_to_every_writer(tmp_path) -> None:
     """CLI: a folder of VGA frames (slow brightness ramp) to EVT 2 and HDF5: same events."""
     rng = np.random.default_rng(1)

@@ -1,8 +1,8 @@
 """Environment for worker processes (local pools, Ray, vector environments).
 
 Spawned workers inherit the parent's environment when they start; :func:`worker_env` sets one
-thread each for BLAS (and, unless ``render_threads``, for Mesa's llvmpipe) while they start, so
-that W workers use W cores rather than W times the machine.
+thread each for BLAS and numba (and, unless ``render_threads``, for Mesa's llvmpipe) while
+they start, so that W workers use W cores rather than W times the machine.
 """
 
 from __future__ import annotations
@@ -11,7 +11,9 @@ import contextlib
 import os
 from collections.abc import Iterator
 
-BLAS_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+# numba's pool too: the compiled event emulator runs its per-pixel kernels on it.
+BLAS_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                   "NUMBA_NUM_THREADS": "1"}  # fmt: skip
 RENDER_ONE_THREAD = {"LP_NUM_THREADS": "1"}
 
 

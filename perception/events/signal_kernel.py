@@ -21,8 +21,11 @@ the noise events, and writes the events.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import sys
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -49,15 +52,26 @@ def _pow32(x, e):  # pragma: no cover - compiled
     return x**e
 
 
-def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
-    """Indices (ascending) and photocurrents of the pixels whose input changed; returns
-    their number."""
+def _changed_kernel(lam, lam_c, changed, values, parts):  # pragma: no cover - compiled
+    """Indices (ascending) and photocurrents of the pixels whose input changed (``parts``
+    slices in parallel, joined in order); returns their number."""
+    counts = np.zeros(parts, np.int64)
+    n = lam.size
+    for j in prange(parts):
+        lo, hi = _bounds(n, parts, j)
+        m = lo
+        for i in range(lo, hi):
+            if lam[i] != lam_c[i]:
+                changed[m] = i
+                values[m] = lam[i]
+                m += 1
+        counts[j] = m - lo
     m = 0
-    for i in range(lam.size):
-        if lam[i] != lam_c[i]:
-            changed[m] = i
-            values[m] = lam[i]
-            m += 1
+    for j in range(parts):
+        lo = _bounds(n, parts, j)[0]
+        _compact(changed, lo, counts[j], m)
+        _compact(values, lo, counts[j], m)
+        m += counts[j]
     return m
 
 
@@ -133,16 +147,16 @@ def _alpha_kernel(lam, alpha_c, fpr_max, lam_pr, mult):  # pragma: no cover - co
         alpha_c[i] = _alpha(lam[i], fpr_max, lam_pr, mult)
 
 
-def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
-                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a,
-                   t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
-    """Per-pixel update over all pixels from the cached terms: photoreceptor step, noise
-    budgets, leak drift; lists the pixels that can fire. Returns (n_cand, n_noisy, n_fire,
-    n_spent)."""
+def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
+                  roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span,
+                  t_a, t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
+    """Per-pixel update of pixels ``lo:hi`` from the cached terms: photoreceptor step, noise
+    budgets, leak drift; lists the pixels that can fire, from slot ``lo`` of each list.
+    Returns (n_cand, n_noisy, n_fire, n_spent)."""
     zero = np.float32(0.0)
     t_recent = t_a - refractory
-    n_cand = n_noisy = n_fire = n_spent = 0
-    for i in range(level.size):
+    n_cand = n_noisy = n_fire = n_spent = lo
+    for i in range(lo, hi):
         ron, roff, lth = ron_c[i], roff_c[i], lth_c[i]
         dl = np.float32(np.float64(log_c[i]) - level[i])
         dl = dl * alpha_c[i]
@@ -185,7 +199,47 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
             slope[i] = sl
         else:
             diff[i] = d1
-    return n_cand, n_noisy, n_fire, n_spent
+    return n_cand - lo, n_noisy - lo, n_fire - lo, n_spent - lo
+
+
+def _bounds(n, parts, j):  # pragma: no cover - compiled
+    """Slice ``j`` of ``parts`` near-equal contiguous slices of ``range(n)``."""
+    return n * j // parts, n * (j + 1) // parts
+
+
+def _compact(buf, lo, m, dest):  # pragma: no cover - compiled
+    """Moves ``buf[lo:lo + m]`` down to ``buf[dest:dest + m]`` (``dest <= lo``)."""
+    if dest != lo:
+        for k in range(m):
+            buf[dest + k] = buf[lo + k]
+
+
+def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
+                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a,
+                   t_end, refractory, parts):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_pixels_chunk` over all pixels in ``parts`` contiguous slices (in parallel),
+    the lists joined in pixel order: the serial loop's lists exactly. Returns (n_cand,
+    n_noisy, n_fire, n_spent)."""
+    counts = np.zeros((parts, 4), np.int64)
+    n = level.size
+    for j in prange(parts):
+        lo, hi = _bounds(n, parts, j)
+        counts[j, 0], counts[j, 1], counts[j, 2], counts[j, 3] = _pixels_chunk(
+            lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
+            lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a, t_end,
+            refractory,
+        )  # fmt: skip
+    tot = np.zeros(4, np.int64)
+    for j in range(parts):
+        lo = _bounds(n, parts, j)[0]
+        _compact(cand, lo, counts[j, 0], tot[0])
+        _compact(noisy, lo, counts[j, 1], tot[1])
+        _compact(t_noise, lo, counts[j, 1], tot[1])
+        _compact(pol, lo, counts[j, 1], tot[1])
+        _compact(fire, lo, counts[j, 2], tot[2])
+        _compact(spent, lo, counts[j, 3], tot[3])
+        tot += counts[j]
+    return tot[0], tot[1], tot[2], tot[3]
 
 
 def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, off, out_t, out_i,
@@ -225,23 +279,38 @@ def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, off, out_t
 
 
 def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_noise, pol,
-                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i,
-                   out_on):  # fmt: skip  # pragma: no cover - compiled
+                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i, out_on,
+                   parts):  # fmt: skip  # pragma: no cover - compiled
     """Events of the listed pixels, in the numpy path's order (threshold pixels; then the
     noisy pixels' crossings before their noise event, the noise events, the crossings after).
     Commits diff / last-event times only when every event fit in the buffers; returns the
     number of events (> buffer size: nothing committed, call again with larger buffers)."""
     cap = out_t.size
-    n = 0
     m = n_cand + n_noisy
     d_fin = np.empty(m, np.float64)
     tl_fin = np.empty(m, np.float64)
-    for c in range(n_cand):
-        i = cand[c]
-        n, d_fin[c], tl_fin[c] = _crossings(
-            np.float64(diff[i]), np.float64(slope[i]), t_a, t_end, np.float64(th_on[i]),
-            np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, n, cap,
-        )  # fmt: skip
+    # Threshold pixels: slice j of the list writes from slot j * per; joined in list order.
+    per = cap // parts
+    counts = np.zeros(parts, np.int64)
+    for j in prange(parts):
+        c0, c1 = _bounds(n_cand, parts, j)
+        k = j * per
+        for c in range(c0, c1):
+            i = cand[c]
+            k, d_fin[c], tl_fin[c] = _crossings(
+                np.float64(diff[i]), np.float64(slope[i]), t_a, t_end, np.float64(th_on[i]),
+                np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, k,
+                (j + 1) * per,
+            )  # fmt: skip
+        counts[j] = k - j * per
+    if counts.max() > per:  # a slice overflowed: ask for room for the largest one everywhere
+        return cap + parts * counts.max()
+    n = 0
+    for j in range(parts):
+        _compact(out_t, j * per, counts[j], n)
+        _compact(out_i, j * per, counts[j], n)
+        _compact(out_on, j * per, counts[j], n)
+        n += counts[j]
     for c in range(n_noisy):
         i = noisy[c]
         n, dm, tl = _crossings(
@@ -282,15 +351,38 @@ def _kernels() -> dict:
     import numba
 
     jit = numba.njit(cache=True, nogil=True)
-    # Serial: on this 2-core machine, shared, two threads measured slower (and vector-env
-    # workers already use the cores); prange leaves the door open (parallel=True).
-    par = jit
+    # Threads: numba's pool (``numba.set_num_threads``; vector-env workers use one each).
+    par = numba.njit(cache=True, nogil=True, parallel=True)
     # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
     globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
-                     prange=numba.prange)  # fmt: skip
-    return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
-            "alpha": par(_alpha_kernel), "pixels": jit(_pixels_kernel),
-            "events": jit(_events_kernel)}  # fmt: skip
+                     _bounds=jit(_bounds), _compact=jit(_compact),
+                     _pixels_chunk=jit(_pixels_chunk), prange=numba.prange)  # fmt: skip
+    return {"changed": par(_changed_kernel), "rates": par(_rates_kernel),
+            "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
+            "events": par(_events_kernel)}  # fmt: skip
+
+
+def _threads() -> int:
+    import numba
+
+    return numba.get_num_threads()
+
+
+@contextlib.contextmanager
+def kernel_threads(n: int) -> Iterator[None]:
+    """At most ``n`` threads for the compiled kernels in this thread inside the block (e.g. a
+    vector env's calling process, which steps its share while its workers use the other
+    cores). A no-op until numba is loaded (no kernel has run yet)."""
+    numba = sys.modules.get("numba")
+    if numba is None:
+        yield
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(n), before)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 class FastSignal:
@@ -314,6 +406,7 @@ class FastSignal:
         self.t_noise, self.pol = np.zeros(n, np.float64), np.zeros(n, np.bool_)
         self.d_mid, self.tl_mid = np.zeros(n, f32), np.zeros(n, np.float64)
         self.changed = np.zeros(n, np.int64)
+        self.held, self.alpha_h = False, np.zeros(n, f32)
         self.values, self.logs = np.zeros(n, f32), np.zeros(n, f32)
         self._grow(1 << 16)
         closed = p.bandwidth_order == 1.0 and p.noise_exponent == 1.0
@@ -332,22 +425,20 @@ class FastSignal:
         """Forget the cached per-pixel terms (after the emulator's state was set elsewhere)."""
         self.lam_c[:] = np.nan
 
-    def run(self, em, lam: np.ndarray, t_end: float, off: int = 0):
-        """One signal-path step of emulator ``em`` toward photocurrent ``lam`` (flat float32).
-
-        Returns (times [s], pixel indices, polarities), views into reused buffers (copy
-        before the next call), in the numpy path's order (unsorted). ``off``: added to the
-        index of OFF events (``H * W``: flat channel-pixel indices, as counts need them)."""
-        k = _kernels()
-        p = self.p
-        t_a, span = em.t, t_end - em.t
+    def _consts(self, em, t_end: float) -> np.ndarray:
+        span = t_end - em.t
         mult = np.float32(-2.0 * np.pi * span)
-        consts = np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
-                           self._closed), np.float32)  # fmt: skip
+        return np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
+                         self._closed), np.float32)  # fmt: skip
+
+    def _cache(self, em, lam: np.ndarray, consts: np.ndarray, parts: int) -> None:
+        """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
+        k, p = _kernels(), self.p
+        mult = consts[2]
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
             self.mult = mult
-        m = k["changed"](lam, self.lam_c, self.changed, self.values)
+        m = k["changed"](lam, self.lam_c, self.changed, self.values, parts)
         # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
         bright = self.logs[:0]
@@ -358,11 +449,42 @@ class FastSignal:
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts,
         )  # fmt: skip
+
+    def hold(self, em, lam: np.ndarray, t_end: float) -> None:
+        """Hold the noise hazards and leak drift of photocurrent ``lam`` (flat float32) for the
+        following steps until :meth:`release` (the sub-steps of one video frame toward ``lam``,
+        ending at ``t_end``: the first one's end); each step's photoreceptor still follows its
+        own photocurrent. The numpy path's equivalent: ``video._HeldRates``."""
+        self._cache(em, lam, self._consts(em, t_end), _threads())
+        self.held = True
+
+    def release(self) -> None:
+        """End :meth:`hold`: hazards follow each step's photocurrent again."""
+        self.held = False
+
+    def run(self, em, lam: np.ndarray, t_end: float, off: int = 0):
+        """One signal-path step of emulator ``em`` toward photocurrent ``lam`` (flat float32).
+
+        Returns (times [s], pixel indices, polarities), views into reused buffers (copy
+        before the next call), in the numpy path's order (unsorted). ``off``: added to the
+        index of OFF events (``H * W``: flat channel-pixel indices, as counts need them)."""
+        k = _kernels()
+        p = self.p
+        t_a = em.t
+        consts = self._consts(em, t_end)
+        parts = _threads()
+        log_src, alpha_src = self.log_c, self.alpha_c
+        if self.held:  # this step's log level and photoreceptor step; the held hazards
+            log_src = np.log(lam, out=self.values)
+            alpha_src = self.alpha_h
+            k["alpha"](lam, alpha_src, consts[3], consts[4], consts[2])
+        else:
+            self._cache(em, lam, consts, parts)
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
-            self.log_c, self.alpha_c, self.ron_c, self.roff_c, self.lth_c, self.slope,
+            log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, consts[0],
-            consts[1], t_a, float(t_end), float(p.refractory),
+            consts[1], t_a, float(t_end), float(p.refractory), parts,
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn as the numpy path draws them (ON, then OFF).
         em._budget_on[self.fire[:n_fire]] = em.rng.standard_exponential(n_fire, dtype=np.float32)
@@ -374,6 +496,7 @@ class FastSignal:
                 em._diff, em._t_last, self.slope, em._theta_on, em._theta_off, self.cand,
                 n_cand, self.noisy, self.t_noise, self.pol, n_noisy, self.d_mid, self.tl_mid,
                 t_a, float(t_end), float(p.refractory), off, self.out_t, self.out_i, self.out_on,
+                parts,
             )  # fmt: skip
             if n <= self.out_t.size:
                 break

@@ -294,14 +294,20 @@ class _HeldRates:
         self.em = emulator
         self.compute = emulator._rates
         self._own = emulator.__dict__.get("_rates")  # an instance's own hook, kept
+        self._fast = None
         self.calls = 0
 
     def __enter__(self):
         return self
 
-    def hold(self, lam: np.ndarray) -> None:
-        if getattr(self.em, "_fast", None) is not None:
-            return  # the compiled path recomputes only the changed pixels' hazards itself
+    def hold(self, lam: np.ndarray, t_end: float) -> None:
+        """Hold the hazards of photocurrent ``lam`` (flat); ``t_end``: the first sub-step's
+        end [s]."""
+        fast = getattr(self.em, "_fast", None)
+        if fast is not None:
+            self._fast = fast
+            fast.hold(self.em, np.ascontiguousarray(lam, np.float32), t_end)
+            return
         held = self.compute(lam)
         leak = self.em._leak
 
@@ -313,6 +319,8 @@ class _HeldRates:
         self.em._rates = rates
 
     def __exit__(self, *exc) -> None:
+        if self._fast is not None:
+            self._fast.release()
         if self._own is None:
             self.em.__dict__.pop("_rates", None)
         else:
@@ -388,7 +396,7 @@ def emulate_frames(
         stats.max_substeps = max(stats.max_substeps, n)
         with _HeldRates(emulator) as held:
             if n > 1:
-                held.hold(lam)
+                held.hold(lam, t_prev + (t_frame - t_prev) / n)
             for j in range(1, n + 1):
                 w = j / n
                 image = frame if j == n else (1.0 - w) * prev + w * frame
