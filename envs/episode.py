@@ -87,14 +87,19 @@ def _collision_counter(model: mujoco.MjModel):
     robot = model.body_rootid[model.geom_bodyid] == root
     robot[[model.geom(n).id for n in ("left_pad", "right_pad")]] = False
     state = {"count": 0}
+    # Sets of Python ints: a step has a few contacts, and numpy's per-call cost (~25 us, as
+    # much as the physics step) would dominate.
+    env_ids = frozenset(np.flatnonzero(env).tolist())
+    robot_ids = frozenset(np.flatnonzero(robot).tolist())
 
     def check(m, d) -> None:
-        if d.ncon == 0:
+        n = d.ncon
+        if n == 0:
             return
-        g = d.contact.geom[: d.ncon]
-        hit = (env[g[:, 0]] & robot[g[:, 1]]) | (env[g[:, 1]] & robot[g[:, 0]])
-        if hit.any():
-            state["count"] += 1
+        for g1, g2 in d.contact.geom[:n].tolist():
+            if (g1 in env_ids and g2 in robot_ids) or (g2 in env_ids and g1 in robot_ids):
+                state["count"] += 1
+                return
 
     return check, state
 

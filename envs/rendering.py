@@ -24,7 +24,7 @@ import numpy as np
 
 from evgrasp.envs.cameras import camera_intrinsics
 from evgrasp.envs.errors import SceneError
-from evgrasp.envs.gl_load_order import prepare_gl
+from evgrasp.envs.offscreen import OffscreenRenderer
 from evgrasp.envs.scene import TRANSPARENT_GROUP
 
 
@@ -52,7 +52,8 @@ class DepthModel:
 
 
 class SceneRenderer:
-    """Offscreen renderer for one model; one MuJoCo context per camera resolution.
+    """Offscreen renderer for one model: one GL context for every camera and size
+    (:class:`~evgrasp.envs.offscreen.OffscreenRenderer`), made at the first render.
 
     Args:
         model: Compiled scene.
@@ -66,29 +67,28 @@ class SceneRenderer:
         self.model = model
         self.shadows = shadows
         self.reflections = reflections
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._gl: OffscreenRenderer | None = None
         self._depth_opt = mujoco.MjvOption()
         self._depth_opt.geomgroup[TRANSPARENT_GROUP] = 0
 
-    def _renderer(self, camera: str, size: tuple[int, int] | None) -> mujoco.Renderer:
+    def _size(self, camera: str, size: tuple[int, int] | None) -> tuple[int, int]:
         if size is None:
             intr = camera_intrinsics(self.model, camera)
             size = (intr.height, intr.width)
-        if size not in self._renderers:
-            h, w = size
-            if h > self.model.vis.global_.offheight or w > self.model.vis.global_.offwidth:
-                raise SceneError(f"render size {w}x{h} exceeds the model's offscreen buffer")
-            prepare_gl()  # before the first GL context: see gl_load_order
-            self._renderers[size] = mujoco.Renderer(self.model, height=h, width=w)
-        return self._renderers[size]
+        return size
+
+    def _renderer(self) -> OffscreenRenderer:
+        if self._gl is None:
+            self._gl = OffscreenRenderer(self.model)
+        return self._gl
 
     def rgb(
         self, data: mujoco.MjData, camera: str | int, size: tuple[int, int] | None = None
     ) -> np.ndarray:
-        """8-bit RGB image from ``camera`` (name or id; -1 = free camera). Shape (H, W, 3)."""
-        r = self._renderer(camera if isinstance(camera, str) else "event_camera", size)
-        r.update_scene(data, camera)
-        return r.render()
+        """8-bit RGB image from ``camera`` (name or id; -1 = free camera; MuJoCo's default
+        render flags). Shape (H, W, 3)."""
+        size = self._size(camera if isinstance(camera, str) else "event_camera", size)
+        return self._renderer().rgb(data, camera, size)
 
     def radiance(
         self,
@@ -102,22 +102,16 @@ class SceneRenderer:
         1.0 is what a white Lambertian surface facing a unit-intensity light renders.
         ``supersample`` = s renders s times the camera's resolution (same intrinsics), for the
         emulator to integrate over each pixel's area. ``as_uint8``: the render itself, linear
-        with 255 = 1.0 (the emulator converts it to the same floats; a copy, 4x smaller).
+        with 255 = 1.0 (the emulator converts it to the same floats; 4x smaller).
         """
         if not isinstance(supersample, int) or supersample < 1:
             raise SceneError(f"supersample must be a positive integer, got {supersample!r}")
-        size = None
-        if supersample > 1:
-            intr = camera_intrinsics(self.model, camera)
-            size = (supersample * intr.height, supersample * intr.width)
-        r = self._renderer(camera, size)
-        r.update_scene(data, camera)
-        flags = r.scene.flags
-        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
-        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflections
-        img = r.render()
+        h, w = self._size(camera, None)
+        flags = {mujoco.mjtRndFlag.mjRND_SHADOW: self.shadows,
+                 mujoco.mjtRndFlag.mjRND_REFLECTION: self.reflections}  # fmt: skip
+        img = self._renderer().rgb(data, camera, (supersample * h, supersample * w), None, flags)
         if as_uint8:
-            return img.copy()
+            return img
         return img.astype(np.float32) * np.float32(1.0 / 255.0)
 
     def true_depth(
@@ -129,13 +123,7 @@ class SceneRenderer:
         """Noise-free depth along the optical axis in [m], transparent geoms hidden. (H, W).
 
         ``size`` (H, W) renders a scaled copy of the camera (same field of view)."""
-        r = self._renderer(camera, size)
-        r.update_scene(data, camera, scene_option=self._depth_opt)
-        r.enable_depth_rendering()
-        try:
-            return r.render().astype(np.float32)
-        finally:
-            r.disable_depth_rendering()
+        return self._renderer().depth(data, camera, self._size(camera, size), self._depth_opt)
 
     def depth(
         self,
@@ -153,10 +141,10 @@ class SceneRenderer:
         return apply_depth_model(z, intr.fx * z.shape[1] / intr.width, rng, model)
 
     def close(self) -> None:
-        """Release the GL contexts."""
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        """Release the GL context."""
+        if self._gl is not None:
+            self._gl.close()
+            self._gl = None
 
 
 def apply_depth_model(

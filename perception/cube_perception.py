@@ -52,15 +52,26 @@ class CubePerception:
 
     def surface_height(self, depth: np.ndarray, T_world_depth: np.ndarray, xy: np.ndarray,
                        radius: float = 0.02) -> float:  # fmt: skip
-        """Median z [m] of depth points within ``radius`` of ``xy`` (the sponge under glass)."""
+        """Median z [m] of depth points within ``radius`` of ``xy`` (the sponge under glass).
+
+        ``depth``: Shape (H, W) in [m], 0 = invalid; ``T_world_depth``: the depth camera's pose
+        (OpenCV convention) in the base frame; ``xy``: Shape (2,) in [m]."""
         K = self.depth_cam.K
-        v, u = np.nonzero(depth > 0)
-        if v.size == 0:
+        valid = depth > 0
+        if not valid.any():
             return self.support_z
-        d = depth[v, u]
-        pc = np.stack([(u - K[0, 2]) / K[0, 0] * d, (v - K[1, 2]) / K[1, 1] * d, d], axis=1)
-        pts = pc @ T_world_depth[:3, :3].T + T_world_depth[:3, 3]
-        near = np.linalg.norm(pts[:, :2] - xy, axis=1) < radius
-        if near.sum() < 20:
+        # World x, y of every pixel on the grid (no point cloud of the whole image): each is
+        # ``d * (R[:2] @ ray) + t[:2]``, the ray's terms separable in u and v.
+        h, w = depth.shape
+        ru = (np.arange(w) - K[0, 2]) / K[0, 0]
+        rv = (np.arange(h) - K[1, 2]) / K[1, 1]
+        R, t = T_world_depth[:3, :3], T_world_depth[:3, 3]
+        d = depth.astype(np.float64)
+        dx = d * (R[0, 0] * ru[None, :] + (R[0, 1] * rv + R[0, 2])[:, None]) + (t[0] - xy[0])
+        dy = d * (R[1, 0] * ru[None, :] + (R[1, 1] * rv + R[1, 2])[:, None]) + (t[1] - xy[1])
+        near = valid & (dx * dx + dy * dy < radius * radius)
+        v, u = np.nonzero(near)
+        if v.size < 20:
             return self.support_z
-        return float(np.median(pts[near, 2]))
+        z = depth[v, u] * (R[2, 0] * ru[u] + R[2, 1] * rv[v] + R[2, 2]) + t[2]
+        return float(np.median(z))

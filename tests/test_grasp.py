@@ -92,3 +92,27 @@ def test_demo_cli_json_and_video(tmp_path) -> None:
     # The composite: external view | event frame | depth, over a caption band.
     shape = (PANEL[0] + CAPTION_H, 3 * PANEL[1], 3)
     assert ok and frame.shape == shape and cap.get(cv2.CAP_PROP_FRAME_COUNT) > 100
+
+
+def test_collision_counter_counts_robot_contacts_with_table_or_sponge() -> None:
+    """The demo's collision count: a step where a robot geom (not a pad) touches the table or
+    the sponge counts; the cube on the sponge does not."""
+    import mujoco
+
+    from evgrasp.envs.episode import World, _collision_counter
+
+    world = World()
+    m, d = world.model, world.scene.data
+    check, state = _collision_counter(m)
+    mujoco.mj_forward(m, d)
+    check(m, d)
+    assert d.ncon > 0 and state["count"] == 0  # the cube rests on the sponge
+    # Move the forearm's collision geom onto the sponge: a robot geom now touches it.
+    geom = m.geom("forearm_collision").id
+    body = m.geom_bodyid[geom]
+    target = d.geom_xpos[m.geom("sponge").id]
+    m.geom_pos[geom] = d.xmat[body].reshape(3, 3).T @ (target - d.xpos[body])
+    mujoco.mj_forward(m, d)
+    check(m, d)
+    assert state["count"] == 1
+    world.close()
