@@ -1,10 +1,11 @@
 """The compiled signal path (numba) against the numpy path that defines it, on moving scenes.
 
 Both paths run here (numba is in the test extra). The kernels follow the numpy path's float32 /
-float64 operations in order and take the log from numpy, so on this machine the events come out
+float64 operations in order, take the log from numpy, and approximate only the drift
+suppression's exponentials (within 3e-6), so on this machine nearly every event comes out
 identical; the test holds them to that on >= 99.5 % of events and to the statistics (counts per
-polarity within 0.5 %, event times within 2 us at the quartiles), so that a platform whose libm
-rounds a transcendental differently in the last bit still passes while a real divergence fails.
+polarity within 0.5 %, event times within 2 us at the quartiles), so that rounding differences
+pass while a real divergence fails.
 """
 
 from __future__ import annotations

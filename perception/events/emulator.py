@@ -32,7 +32,7 @@ from evgrasp.perception.events.pixel import (
 )
 from evgrasp.perception.events.preset_file import get_preset
 from evgrasp.perception.events.presets import SensorPreset
-from evgrasp.perception.events.radiometry import check_image, photoelectron_rate
+from evgrasp.perception.events.radiometry import check_image, electron_rate_checked
 from evgrasp.perception.events.signal_kernel import bright_noise_factor
 from evgrasp.perception.events.static import sample_static
 from evgrasp.perception.events.types import EVENT_DTYPE
@@ -183,7 +183,7 @@ class EventEmulator:
                 f"multiple of it, supersampled), got {img.shape[1]}x{img.shape[0]}"
             )
         p = self.preset
-        lam = photoelectron_rate(img, self.scene_lux, p.optics, p.pixel.dark_current)
+        lam = electron_rate_checked(img, self.scene_lux, p.optics, p.pixel.dark_current)
         if self._maps is None:
             return lam if s == 1 else cv2.resize(lam, (w, h), interpolation=cv2.INTER_AREA)
         if s == 1:

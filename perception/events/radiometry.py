@@ -98,8 +98,8 @@ def check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
         raise EventError(f"{name} must have shape (H, W) or (H, W, 3), got {img.shape}")
     if img.shape[0] < 1 or img.shape[1] < 1:
         raise EventError(f"{name} is empty: shape {img.shape}")
-    if img.dtype == np.uint8:
-        img = img.astype(np.float32) * np.float32(1 / 255)
+    if img.dtype == np.uint8:  # one pass: the same float32 product as astype, then multiply
+        img = np.multiply(img, np.float32(1 / 255), dtype=np.float32)
     elif img.dtype.kind == "f":
         img = img.astype(np.float32, copy=False)
         if not np.isfinite(img.max()):  # max is NaN if any value is NaN
@@ -124,9 +124,16 @@ def photoelectron_rate(
         optics: Lens and pixel parameters.
         dark_current: Dark current in [e-/s].
     """
+    return electron_rate_checked(check_image(image), scene_lux, optics, dark_current)
+
+
+def electron_rate_checked(
+    img: np.ndarray, scene_lux: float, optics: Optics, dark_current: float
+) -> np.ndarray:
+    """:func:`photoelectron_rate` of an image :func:`check_image` has returned (float32; the
+    per-frame path, which validates once)."""
     if not np.isfinite(scene_lux) or scene_lux <= 0:
         raise EventError(f"lux must be a positive number, got {scene_lux}")
-    img = check_image(image)
     k = np.float32(optics.electrons_per_lux * optics.sensor_lux(scene_lux))
     if img.ndim == 3:
         w = (np.asarray(optics.rgb_weights, dtype=np.float32) * k).reshape(1, 3)

@@ -1,15 +1,25 @@
-"""The emulator's signal path as two compiled per-pixel kernels (numba, the ``fast`` extra).
+"""The emulator's signal path as compiled per-pixel kernels (numba, the ``fast`` extra).
 
 :meth:`.emulator.EventEmulator._signal_numpy` defines the signal path in numpy passes over
 all pixels; :class:`FastSignal` computes the same per-pixel arithmetic (the same float32 /
-float64 operations in the same order) in one fused loop, and keeps the per-pixel terms that
+float64 operations in the same order) in fused loops, and keeps the per-pixel terms that
 depend only on the photocurrent (log level, noise hazards, leak drift, photoreceptor step) for
 the pixels whose input did not change since the last frame, so that only changed pixels pay
 for the transcendental functions. The random draws (fresh noise budgets of the pixels that
-fired) stay in numpy, in the same order, so the same seed gives the same events; the only
-differences come from the libraries' ``log`` / ``expm1`` / ``pow`` rounding (last bit of a
-float32), which moves an event across a microsecond boundary or a threshold now and then
-(tests compare the two paths).
+fired) stay in numpy, in the same order, so the same seed gives the same events, but for two
+differences of rounding:
+
+* the libraries' ``log`` / ``pow`` rounding (last bit of a float32);
+* the drift suppression's two ``expm1`` (:func:`.pixel.drift_suppression`, float64 there, 30 ns
+  each with libm here, the largest cost of a moving step) come from a vectorised float32
+  ``exp`` (:func:`_exp32`), within 3e-6 of the float64 value.
+
+Either moves an event across a microsecond boundary or a threshold now and then (tests
+compare the two paths: >= 99.5 % of the events identical, the statistics within 0.5 %).
+
+The kernels run on numba's threads (``numba.set_num_threads``; :func:`kernel_threads`): each
+splits the pixels into one contiguous slice per thread and joins the slices' lists in order,
+so the thread count does not change the events (tested bit for bit).
 
 Per step: :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy takes
 their log; :func:`_rates_kernel` computes their hazards and leak drift into the caches;
@@ -52,32 +62,23 @@ def _pow32(x, e):  # pragma: no cover - compiled
     return x**e
 
 
-def _changed_kernel(lam, lam_c, changed, values, parts):  # pragma: no cover - compiled
-    """Indices (ascending) and photocurrents of the pixels whose input changed (``parts``
-    slices in parallel, joined in order); returns their number."""
-    counts = np.zeros(parts, np.int64)
-    n = lam.size
-    for j in prange(parts):
-        lo, hi = _bounds(n, parts, j)
-        m = lo
-        for i in range(lo, hi):
-            if lam[i] != lam_c[i]:
-                changed[m] = i
-                values[m] = lam[i]
-                m += 1
-        counts[j] = m - lo
+def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
+    """Indices (ascending) and photocurrents of the pixels whose input changed; returns
+    their number. (Serial: a comparison per pixel is memory-bound, and two threads measured
+    slower.)"""
     m = 0
-    for j in range(parts):
-        lo = _bounds(n, parts, j)[0]
-        _compact(changed, lo, counts[j], m)
-        _compact(values, lo, counts[j], m)
-        m += counts[j]
+    for i in range(lam.size):
+        if lam[i] != lam_c[i]:
+            changed[m] = i
+            values[m] = lam[i]
+            m += 1
     return m
 
 
 def _rates_kernel(changed, m, lam, logs, bright, th_on, th_off, gain, leak_dark, leak_photo,
-                  c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c,
-                  consts):  # fmt: skip  # pragma: no cover - compiled
+                  c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts,
+                  x_on, x_band, e_on, e_band, bits,
+                  parts):  # fmt: skip  # pragma: no cover - compiled
     """The photocurrent's per-pixel terms of the ``m`` changed pixels, into the caches: log
     level (given: ``logs``; ``bright``: :func:`.emulator.bright_noise_factor` of each, or
     empty), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
@@ -114,23 +115,61 @@ def _rates_kernel(changed, m, lam, logs, bright, th_on, th_off, gain, leak_dark,
         lth = leak * th_on[i]
         a = lth * f32(2.0)
         a = a / (d * gain[i])
-        # drift_suppression, in float64 as pixel.drift_suppression computes it.
-        a64 = max(np.float64(a), 1e-12)
-        band = th_on[i] + th_off[i]
-        x_on = a64 * np.float64(th_on[i])
-        x_band = a64 * np.float64(band)
-        if x_band > 30.0:
-            ratio = math.exp(min(x_on - x_band, 0.0))
-        else:
-            ratio = math.expm1(x_on) / math.expm1(min(x_band, 30.0))
-        s = min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0)
-        roff = d * c_off[i]
+        # drift_suppression's arguments; its exponentials in vectorised passes below.
+        a = max(a, f32(1e-12))
+        x_on[c] = a * th_on[i]
+        x_band[c] = a * (th_on[i] + th_off[i])
         lam_c[i] = x
         log_c[i] = logs[c]
         ron_c[i] = d * c_on[i] + hot[i]
-        roff_c[i] = roff * f32(s)
+        roff_c[i] = d * c_off[i]  # times the suppression below
         lth_c[i] = lth
         alpha_c[i] = _alpha(x, fpr_max, lam_pr, mult)
+    for j in prange(parts):
+        lo, hi = _bounds(m, parts, j)
+        _exp32(x_on, lo, hi, e_on, bits)
+        _exp32(x_band, lo, hi, e_band, bits)
+    for c in prange(m):
+        i = changed[c]
+        band = th_on[i] + th_off[i]
+        xb = np.float64(x_band[c])
+        if xb > 30.0:
+            ratio = math.exp(min(np.float64(x_on[c]) - xb, 0.0))
+        else:
+            ratio = _expm1_of(x_on[c], e_on[c]) / _expm1_of(x_band[c], e_band[c])
+        roff_c[i] = roff_c[i] * f32(min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0))
+
+
+def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
+    """``exp(x[lo:hi])`` into ``out`` (float32, within 3e-7 relative; x clipped to
+    [-87, 30]): ``2^n exp(r)``, ``r = x - n ln 2`` (Cody-Waite), ``exp(r)`` by its degree-6
+    Taylor polynomial, ``2^n`` built in the exponent bits. Branch-free, so LLVM vectorises
+    it: ~5x faster than libm's scalar ``exp`` (and ~10x than ``expm1``) here."""
+    f32 = np.float32
+    for k in range(lo, hi):
+        v = min(max(x[k], f32(-87.0)), f32(30.0))
+        n = np.floor(v * f32(1.4426950408889634) + f32(0.5))
+        r = v - n * f32(0.693359375) + n * f32(2.12194440e-4)
+        q = f32(1.0 / 720.0)
+        q = f32(1.0 / 120.0) + r * q
+        q = f32(1.0 / 24.0) + r * q
+        q = f32(1.0 / 6.0) + r * q
+        q = f32(0.5) + r * q
+        q = f32(1.0) + r * q
+        out[k] = f32(1.0) + r * q
+        bits[k] = (np.int32(n) + np.int32(127)) << np.int32(23)
+    scale = bits.view(np.float32)
+    for k in range(lo, hi):
+        out[k] = out[k] * scale[k]
+
+
+def _expm1_of(x, e):  # pragma: no cover - compiled
+    """``expm1(x)`` (float64) from ``e = exp(x)`` (:func:`_exp32`): ``e - 1`` from x = 0.1
+    (relative error < 3e-6 there), the Taylor series below (< 2e-8)."""
+    if x >= 0.1:
+        return np.float64(e) - 1.0
+    y = np.float64(x)
+    return y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0)))))
 
 
 def _alpha(x, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
@@ -356,8 +395,9 @@ def _kernels() -> dict:
     # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
     globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
-                     _pixels_chunk=jit(_pixels_chunk), prange=numba.prange)  # fmt: skip
-    return {"changed": par(_changed_kernel), "rates": par(_rates_kernel),
+                     _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
+                     _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
+    return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
             "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
             "events": par(_events_kernel)}  # fmt: skip
 
@@ -407,6 +447,8 @@ class FastSignal:
         self.d_mid, self.tl_mid = np.zeros(n, f32), np.zeros(n, np.float64)
         self.changed = np.zeros(n, np.int64)
         self.held, self.alpha_h = False, np.zeros(n, f32)
+        # x_on, x_band, exp(x_on), exp(x_band), exponent bits of the rates kernel.
+        self._scratch = (*(np.zeros(n, f32) for _ in range(4)), np.zeros(n, np.int32))
         self.values, self.logs = np.zeros(n, f32), np.zeros(n, f32)
         self._grow(1 << 16)
         closed = p.bandwidth_order == 1.0 and p.noise_exponent == 1.0
@@ -438,7 +480,7 @@ class FastSignal:
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
             self.mult = mult
-        m = k["changed"](lam, self.lam_c, self.changed, self.values, parts)
+        m = k["changed"](lam, self.lam_c, self.changed, self.values)
         # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
         bright = self.logs[:0]
@@ -447,7 +489,7 @@ class FastSignal:
         k["rates"](
             self.changed, m, lam, logs, bright, em._theta_on, em._theta_off, em._gain,
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
-            self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts,
+            self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
         )  # fmt: skip
 
     def hold(self, em, lam: np.ndarray, t_end: float) -> None:
