@@ -75,7 +75,8 @@ class MujocoRobot:
 
     def servo_joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
+        # One finiteness test for all six (a NaN or inf makes the sum non-finite).
+        if q.shape != (6,) or not math.isfinite(q.sum()):
             raise ControllerError(f"joint target must be 6 finite values, got {q}")
         prev = self._q_prev if self._q_prev is not None else q
         qdot_ref = (q - prev) / self.control_period_s

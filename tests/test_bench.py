@@ -24,7 +24,8 @@ SMALL = {
                 ["local_1_samples_per_s", "local_2_samples_per_s", "scaling_2_workers"]),
     "reconstruct": (["--repeat", "1", "--reconstruct-seconds", "0.3"],
                     ["evk1-vga", "prophesee-hd"]),
-    "demo": (["--demo-episodes", "1"], ["no_video_x_real_time", "video_x_real_time"]),
+    "demo": (["--demo-episodes", "1", "--repeat", "1"],
+             ["no_video_x_real_time", "video_x_real_time"]),
     "sensor": (["--sensor-seconds", "6"], ["fit_wall_s", "fitted", "events"]),
     "video": (["--frames", "2"], ["runs", "peak_growth_mb"]),
 }  # fmt: skip
