@@ -126,3 +126,16 @@ def test_parallel_kernels_give_the_serial_kernels_events() -> None:
     assert max(len(e) for e in one) > 1 << 16  # a step overflowed the first buffer
     for a, b in zip(one, two, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_counting_sort_orders_events_as_numpys_stable_argsort() -> None:
+    """The compiled path's time sort: the order of ``argsort(kind="stable")``, ties included
+    (many events share a microsecond), and the fallback for a long sparse span."""
+    from evgrasp.perception.events.signal_kernel import time_order
+
+    rng = np.random.default_rng(3)
+    for t in (rng.uniform(0.10, 0.12, 50_000), rng.uniform(0.0, 100.0, 300), np.zeros(0)):
+        t_us, order = time_order(t)
+        want = np.floor(t * 1e6).astype(np.int64)
+        assert np.array_equal(t_us, want)
+        assert np.array_equal(order, np.argsort(want, kind="stable"))

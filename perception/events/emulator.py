@@ -531,9 +531,20 @@ class EventEmulator:
 
     # ------------------------------------------------------------------------------ output
     def _to_events(self, t: np.ndarray, index: np.ndarray, on: np.ndarray) -> np.ndarray:
+        """Events sorted by time (stable: same-microsecond events in the signal path's order)."""
+        w = self.shape[1]
+        if self._fast is not None:  # counting sort by microsecond (the same order)
+            from evgrasp.perception.events.signal_kernel import time_order
+
+            t_us, order = time_order(t)
+            ev = np.empty(len(t), dtype=EVENT_DTYPE)
+            ev["t"] = t_us[order]
+            idx = index[order]
+            ev["y"], ev["x"] = np.divmod(idx, w)
+            ev["p"] = on[order]
+            return ev
         ev = np.empty(len(t), dtype=EVENT_DTYPE)
         ev["t"] = np.floor(t * 1e6).astype(np.int64)
-        w = self.shape[1]
         ev["x"] = index % w
         ev["y"] = index // w
         ev["p"] = on

@@ -382,6 +382,36 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
     return n
 
 
+def _time_order_kernel(t, t_us, perm, counts, t_min):  # pragma: no cover - compiled
+    """Stable counting sort by microsecond: ``t_us = floor(t 1e6)`` and the permutation that
+    orders it (ties in input order, as numpy's stable ``argsort``). ``counts``: zeros, one
+    per microsecond from ``t_min`` [us], plus one."""
+    n = t.size
+    for k in range(n):
+        counts[t_us[k] - t_min + 1] += 1
+    for b in range(1, counts.size):
+        counts[b] += counts[b - 1]
+    for k in range(n):
+        b = t_us[k] - t_min
+        perm[counts[b]] = k
+        counts[b] += 1
+
+
+def time_order(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(``floor(t * 1e6)`` int64, its stable sort order) for event times ``t`` [s] (N,): a
+    counting sort over the microseconds the events span (a step's events span its interval),
+    numpy's stable ``argsort`` where the span is much longer than the events are many."""
+    t_us = np.floor(t * 1e6).astype(np.int64)
+    if t_us.size == 0:
+        return t_us, np.zeros(0, np.int64)
+    lo, hi = int(t_us.min()), int(t_us.max())
+    if hi - lo > 4 * t_us.size + (1 << 16):
+        return t_us, np.argsort(t_us, kind="stable")
+    perm = np.empty(t_us.size, np.int64)
+    _kernels()["order"](t, t_us, perm, np.zeros(hi - lo + 2, np.int64), lo)
+    return t_us, perm
+
+
 prange = range  # numba.prange inside the compiled kernels
 
 
@@ -399,7 +429,7 @@ def _kernels() -> dict:
                      _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
             "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
-            "events": par(_events_kernel)}  # fmt: skip
+            "events": par(_events_kernel), "order": jit(_time_order_kernel)}  # fmt: skip
 
 
 def _threads() -> int:

@@ -199,8 +199,10 @@ class PrintFrames:
             values = values.mean(axis=2)
         if not self._gray and values.ndim == 2:
             values = np.repeat(values[..., None], 3, axis=2)
-        q = np.round(values * 255.0)
-        if np.array_equal(q, values * 255.0):  # 8-bit values: the table
+        scaled = values * np.float32(255.0)
+        q = np.round(scaled)
+        # 8-bit values (k / 255 in float32, within rounding of an integer): the table.
+        if np.max(np.abs(scaled - q), initial=0.0) < 1e-3:
             rho = self._lut[q.astype(np.intp)]
         else:
             rho = print_reflectance(values, linear=self.linear)
@@ -252,12 +254,17 @@ def ratio_limits(theta_min: np.ndarray, fraction: float, rule: str = "change") -
     bound = fraction * np.asarray(theta_min, dtype=np.float64)
     if rule == "change":
         return np.expm1(bound)
-    lo, hi = np.full(bound.shape, 1.0 + 1e-9), np.exp(np.sqrt(8.0 * bound) * 2.0) + 1.0
+    # The limit grows with the bound: solved on a grid of bounds (not per pixel: 60
+    # bisections over a VGA sensor cost more than a second), each pixel taking the grid
+    # point at or below its bound, so every limit is within it.
+    grid = np.unique(bound) if bound.size <= 4096 else np.linspace(bound.min(), bound.max(), 4096)
+    lo, hi = np.full(grid.shape, 1.0 + 1e-9), np.exp(np.sqrt(8.0 * grid) * 2.0) + 1.0
     for _ in range(60):  # bisection: the deviation grows with rho
         mid = 0.5 * (lo + hi)
-        below = _chord_deviation(mid) <= bound
+        below = _chord_deviation(mid) <= grid
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return lo - 1.0
+    at = np.clip(np.searchsorted(grid, bound, side="right") - 1, 0, grid.size - 1)
+    return lo[at] - 1.0
 
 
 def substep_count(log_a: np.ndarray, log_b: np.ndarray, limits: np.ndarray) -> int:
