@@ -472,3 +472,22 @@ def test_full_recovery_five_cameras(tmp_path) -> None:
     pred = r["max_abs_prediction"]
     assert pred["median_on_rel_err"] <= 0.10 and pred["median_off_rel_err"] <= 0.10
     assert pred["on_fraction_abs_err"] <= 0.03
+
+
+def test_model_error_widens_the_mean_rate_by_the_total_rates_error() -> None:
+    """A bright level's OFF events are ~1 % of its events: their relative error (here 100 %)
+    must not widen the mean-rate interval to zero, only the total rate's error does."""
+    from evgrasp.jobs.sensor import model_error
+    from evgrasp.perception.events.sensor_check import predict_interval
+
+    level = {"mean_on_rel_err": 0.01, "mean_off_rel_err": -1.0, "mean_rel_err": 0.02,
+             "active_fraction_fitted": 0.5, "active_fraction_measured": 0.49}  # fmt: skip
+    goodness = {"a.raw": level}
+    err = model_error(goodness)
+    assert err["model_error_rate"] == pytest.approx(0.03)  # the floor, not the OFF error
+    base = small_base()
+    fit = {"model_error_rate": 1.0, "model_error_active": 0.01}
+    best, interval = predict_interval(base, fit, 30.0, 30.0, draws=8)
+    lo, hi = interval["mean_rate_hz"]
+    # Even a 100 % model error widens in ratio: [lo / 2, 2 hi], never to zero.
+    assert 0 < lo <= best["mean_rate_hz"] <= hi

@@ -33,10 +33,11 @@ UNCERTAINTY_METHOD = (
 
 def model_error(goodness: dict) -> dict:
     """The model's own error at the fitted levels, which widens every prediction interval:
-    the largest relative mean-rate error (at least 3 %) and the largest active-fraction error
-    (at least 0.01)."""
-    rate = max([abs(g[k]) for g in goodness.values()
-                for k in ("mean_on_rel_err", "mean_off_rel_err")] + [0.03])  # fmt: skip
+    the largest relative error of the mean rate, ON and OFF together (at least 3 %), and the
+    largest active-fraction error (at least 0.01). (Not per polarity: at a bright level OFF
+    is ~1 % of the events, and its relative error, up to 100 % on a few hundred events, says
+    little about the total rate's.)"""
+    rate = max([abs(g.get("mean_rel_err", 0.0)) for g in goodness.values()] + [0.03])
     active = max([abs(g["active_fraction_fitted"] - g["active_fraction_measured"])
                   for g in goodness.values()] + [0.01])  # fmt: skip
     return {"model_error_rate": rate, "model_error_active": active}

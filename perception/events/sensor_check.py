@@ -186,8 +186,8 @@ def predict_interval(preset: SensorPreset, fit: dict, sensor_lux: float, duratio
         lo, hi = min(lo, best[k]), max(hi, best[k])
         if emulated is not None and k in emulated:
             lo, hi = min(lo, emulated[k]), max(hi, emulated[k])
-        if k == "mean_rate_hz":
-            lo, hi = lo * (1 - e_rate), hi * (1 + e_rate)
+        if k == "mean_rate_hz":  # a relative error: widened in ratio (never to zero)
+            lo, hi = lo / (1 + e_rate), hi * (1 + e_rate)
         else:
             lo, hi = max(lo - e_frac, 0.0), min(hi + e_frac, 1.0)
         interval[k] = [float(lo), float(hi)]

@@ -706,6 +706,8 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
             "tail_off_max_abs": float(np.max(np.abs(f_off - m_off))),
             "mean_on_rel_err": (e_on - mean_on) / mean_on if mean_on > 0 else 0.0,
             "mean_off_rel_err": (e_off - mean_off) / mean_off if mean_off > 0 else 0.0,
+            "mean_rel_err": ((e_on + e_off - mean_on - mean_off) / (mean_on + mean_off)
+                             if mean_on + mean_off > 0 else 0.0),
         })  # fmt: skip
         goodness[rec.name] = g
     ys, xs = np.nonzero(hot_mask)
