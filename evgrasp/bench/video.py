@@ -1,11 +1,11 @@
 """``evgrasp bench video``: ``emulate VIDEO`` speed and memory on a VGA pan.
 
 A procedural picture (smooth blobs with sharp edges, sRGB values) panned at 30 px/s, written
-as PNG frames at 50 fps (outside the timing); ``emulate`` converts ``--frames`` frames and
-then three times as many, through the CLI's job (decoding, sub-steps, EVT 2.0 writer). The
+as PNG frames at 50 fps (outside the timing); ``emulate`` converts ``--frames`` frames, then
+three and nine times as many, through the CLI's job (decoding, sub-steps, EVT 2.0 writer). The
 numbers: events per second, the clip's emulated seconds per wall second (the real-time
-factor, on one core: the emulator is single-threaded), and the peak memory after each clip
-(flat in the clip's length when the second adds nothing).
+factor), and the peak memory after each clip (flat in the clip's length when the last adds
+nothing to the one before).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def bench_video(args: argparse.Namespace) -> dict:
 
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in (args.frames, 3 * args.frames):
+        for n in (args.frames, 3 * args.frames, 9 * args.frames):
             folder = Path(tmp) / f"clip{n}"
             _clip(folder, n + 1)
             ns = argparse.Namespace(
@@ -60,5 +60,7 @@ def bench_video(args: argparse.Namespace) -> dict:
             })  # fmt: skip
     return {
         "width": 640, "height": 480, "fps": 50.0, "pan_px_s": 30.0, "runs": runs,
-        "peak_growth_mb": runs[1]["peak_rss_mb"] - runs[0]["peak_rss_mb"],
+        # The first clip also holds the compiled kernels and the largest buffers' first growth:
+        # flat memory shows between the 3x and the 9x clip.
+        "peak_growth_mb": runs[2]["peak_rss_mb"] - runs[1]["peak_rss_mb"],
     }  # fmt: skip
