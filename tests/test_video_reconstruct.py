@@ -72,7 +72,7 @@ def test_recording_to_video_finds_the_static_part(tmp_path) -> None:
     preset = small_preset()
     rec = tmp_path / "rec.npz"
     _recording(rec, preset, static_s=4.0, motion_s=1.0)
-    res = run_recording(_args(rec, tmp_path / "v.mp4", lux="30"), preset)
+    res = run_recording(_args(rec, tmp_path / "v.mp4", lux=[30.0]), preset)
     lo, hi = res["static_window_s"]
     assert lo == 0.0 and 3.5 <= hi <= 4.0, res
     assert res["from_static"] and res["static_window_detected"]
@@ -87,8 +87,13 @@ def test_recording_to_video_finds_the_static_part(tmp_path) -> None:
         n += 1
     assert n == len(frames)
     # The given window gives the same start.
-    res2 = run_recording(_args(rec, tmp_path / "w.mp4", lux="30", static_window="0:3.5"), preset)
+    res2 = run_recording(_args(rec, tmp_path / "w.mp4", lux=[30.0], static_window="0:3.5"), preset)
     assert res2["static_window_s"] == [0.0, 3.5] and not res2["static_window_detected"]
+    # ``--lux`` as the parser gives it (a list, as ``--sim`` takes several): one value only.
+    from evgrasp.core.errors import UsageError
+
+    with pytest.raises(UsageError, match="one illuminance"):
+        run_recording(_args(rec, tmp_path / "x.mp4", lux=[30.0, 300.0]), preset)
 
 
 def test_moving_from_the_start_says_so_and_starts_flat(tmp_path) -> None:
@@ -98,7 +103,7 @@ def test_moving_from_the_start_says_so_and_starts_flat(tmp_path) -> None:
     preset = small_preset()
     rec = tmp_path / "rec.npz"
     _recording(rec, preset, static_s=0.0, motion_s=1.5)
-    res = run_recording(_args(rec, tmp_path / "v.mp4", lux="30"), preset)
+    res = run_recording(_args(rec, tmp_path / "v.mp4", lux=[30.0]), preset)
     assert not res["from_static"] and res["static_window_s"] is None
     assert any("no static part" in w for w in res["warnings"])
     with np.load(tmp_path / "v.npz") as z:

@@ -53,6 +53,17 @@ def _positive(value, name: str) -> float:
     return v
 
 
+def _one_lux(value) -> float | None:
+    """``--lux`` for the video modes: one illuminance (the parser gives a list, as ``--sim``
+    takes several)."""
+    if value is None:
+        return None
+    values = list(value) if isinstance(value, list | tuple) else str(value).split(",")
+    if len(values) != 1:
+        raise UsageError(f"--lux takes one illuminance with --video / --sim-video, got {values}")
+    return _positive(values[0], "--lux")
+
+
 def _window(text: str) -> tuple[float, float]:
     try:
         a, b = (float(v) for v in text.split(":"))
@@ -156,7 +167,7 @@ def run_recording(args: argparse.Namespace, preset) -> dict:
     if args.fps is None:
         raise UsageError("--video needs --fps F (frames per second of the video)")
     fps = _positive(args.fps, "--fps")
-    lux = None if args.lux is None else _positive(str(args.lux).split(",")[0], "--lux")
+    lux = _one_lux(args.lux)
     t_wall = time.perf_counter()
     info, t_first = _open(args.recording)
     shape = (info.height, info.width)
@@ -437,7 +448,7 @@ class _Held:
 
 def run_sim_video(args: argparse.Namespace, preset) -> dict:
     pictures = _load_pictures(args.images, args.linear)
-    lux = 30.0 if args.lux is None else _positive(str(args.lux).split(",")[0], "--lux")
+    lux = 30.0 if args.lux is None else _one_lux(args.lux)
     fps = 25.0 if args.fps is None else _positive(args.fps, "--fps")
     motions = [m.strip() for m in args.motion.split(",") if m.strip()]
     if not motions or any(m not in ("pan", "zoom") for m in motions):
