@@ -139,3 +139,28 @@ def test_counting_sort_orders_events_as_numpys_stable_argsort() -> None:
         want = np.floor(t * 1e6).astype(np.int64)
         assert np.array_equal(t_us, want)
         assert np.array_equal(order, np.argsort(want, kind="stable"))
+
+
+def test_emulators_in_several_threads_run_and_give_their_events() -> None:
+    """Emulators stepped from two Python threads at once (the parallel kernels' launches take
+    turns: numba's workqueue pool is not documented safe for concurrent launches): each
+    thread's emulator gives the events it gives alone (no state shared between them)."""
+    import threading
+
+    preset = _preset("evk1-vga", 160, 120)
+    frames = _frames(160, 120, 6)
+    alone = _run(preset, frames, fast=True)
+    out: list = [None, None]
+
+    def work(k: int) -> None:
+        out[k] = _run(preset, frames, fast=True)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for got in out:
+        assert got is not None and all(
+            np.array_equal(a, b) for a, b in zip(alone, got, strict=True)
+        )

@@ -35,6 +35,7 @@ import contextlib
 import functools
 import math
 import sys
+import threading
 from collections.abc import Iterator
 
 import numpy as np
@@ -432,6 +433,12 @@ def _kernels() -> dict:
             "events": par(_events_kernel), "order": jit(_time_order_kernel)}  # fmt: skip
 
 
+_LAUNCH = threading.Lock()
+"""One parallel kernel launch at a time: numba documents its default (workqueue) thread pool
+as unsafe for launches from several threads at once (emulators in several threads; numba
+0.68 did not fail here without it, but other versions and layers may)."""
+
+
 def _threads() -> int:
     import numba
 
@@ -527,7 +534,8 @@ class FastSignal:
         following steps until :meth:`release` (the sub-steps of one video frame toward ``lam``,
         ending at ``t_end``: the first one's end); each step's photoreceptor still follows its
         own photocurrent. The numpy path's equivalent: ``video._HeldRates``."""
-        self._cache(em, lam, self._consts(em, t_end), _threads())
+        with _LAUNCH:
+            self._cache(em, lam, self._consts(em, t_end), _threads())
         self.held = True
 
     def release(self) -> None:
@@ -540,6 +548,10 @@ class FastSignal:
         Returns (times [s], pixel indices, polarities), views into reused buffers (copy
         before the next call), in the numpy path's order (unsorted). ``off``: added to the
         index of OFF events (``H * W``: flat channel-pixel indices, as counts need them)."""
+        with _LAUNCH:
+            return self._run(em, lam, t_end, off)
+
+    def _run(self, em, lam: np.ndarray, t_end: float, off: int):
         k = _kernels()
         p = self.p
         t_a = em.t
