@@ -170,7 +170,7 @@ class BatchedVectorEnv(VectorEnv):
         mine = []
         if local:
             # One kernel thread here, as in each worker: the workers have the other cores.
-            with kernel_threads(1 if self._conns else 1 << 16):
+            with kernel_threads(1) if self._conns else contextlib.nullcontext():
                 step = self._local.reset if cmd == "reset" else self._local.step
                 mine = [step(*parts[0]) if cmd == "reset" else step(parts[0])]
         return mine + [self._recv(conn) for conn in self._conns]

@@ -531,24 +531,20 @@ class EventEmulator:
 
     # ------------------------------------------------------------------------------ output
     def _to_events(self, t: np.ndarray, index: np.ndarray, on: np.ndarray) -> np.ndarray:
-        """Events sorted by time (stable: same-microsecond events in the signal path's order)."""
-        w = self.shape[1]
-        if self._fast is not None:  # counting sort by microsecond (the same order)
+        """Events sorted by time (stable: same-microsecond events in the signal path's order;
+        the compiled path sorts by counting, in the same order)."""
+        if self._fast is not None:
             from evgrasp.perception.events.signal_kernel import time_order
 
             t_us, order = time_order(t)
-            ev = np.empty(len(t), dtype=EVENT_DTYPE)
-            ev["t"] = t_us[order]
-            idx = index[order]
-            ev["y"], ev["x"] = np.divmod(idx, w)
-            ev["p"] = on[order]
-            return ev
+        else:
+            t_us = np.floor(t * 1e6).astype(np.int64)
+            order = np.argsort(t_us, kind="stable")
         ev = np.empty(len(t), dtype=EVENT_DTYPE)
-        ev["t"] = np.floor(t * 1e6).astype(np.int64)
-        ev["x"] = index % w
-        ev["y"] = index // w
-        ev["p"] = on
-        return ev[np.argsort(ev["t"], kind="stable")]
+        ev["t"] = t_us[order]
+        ev["y"], ev["x"] = np.divmod(index[order], self.shape[1])
+        ev["p"] = on[order]
+        return ev
 
 
 def _check_duration(duration: float) -> float:
