@@ -306,16 +306,25 @@ def localise(det: CubeDetection, z_bottom: float, size: float, K: np.ndarray, di
         v = iou(p)
         if v > best_val:
             best, best_val = p, v
+    best, best_val = refine_pose(iou, best, best_val)
+    return CubePose(np.array([best[0], best[1], z]), float(best[2] % (math.pi / 2)), best_val)
+
+
+def refine_pose(score, start: np.ndarray, start_score: float, n: int = 3):
+    """Pattern search maximising ``score(p)`` over ``p`` = (x [m], y [m], yaw [rad]) from
+    ``start`` (scoring ``start_score``): steps of 4 mm / 4 deg on the first ``n`` coordinates,
+    halved whenever none improves, down to 0.05 mm. Returns (best p, its score)."""
+    best, best_val = start, start_score
     steps = np.array([0.004, 0.004, math.radians(4)])
     while steps[0] > 5e-5:
         improved = False
-        for i in range(3):
+        for i in range(n):
             for sgn in (1, -1):
                 p = best.copy()
                 p[i] += sgn * steps[i]
-                v = iou(p)
+                v = score(p)
                 if v > best_val:
                     best, best_val, improved = p, v, True
         if not improved:
             steps /= 2
-    return CubePose(np.array([best[0], best[1], z]), float(best[2] % (math.pi / 2)), best_val)
+    return best, best_val

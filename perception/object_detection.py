@@ -28,7 +28,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from evgrasp.perception.cube_detection import CubeDetection, _fine_mask, _hough_angle, segment_holes
+from evgrasp.perception.cube_detection import (
+    CubeDetection,
+    _fine_mask,
+    _hough_angle,
+    refine_pose,
+    segment_holes,
+)
 from evgrasp.perception.object_shapes import ObjectShape
 
 
@@ -182,18 +188,6 @@ def localise_object(det: CubeDetection, z_support: float, shape: ObjectShape, K:
         branches = np.arange(0.0, period, math.pi / 2)
         cands = [(a + b) % period for b in branches] + [(-a + b) % period for b in branches]
         best = max((np.array([xy[0], xy[1], c]) for c in cands), key=iou)
-    best_val = iou(best)
-    steps = np.array([0.004, 0.004, math.radians(4)])
-    while steps[0] > 5e-5:
-        improved = False
-        for i in range(n):
-            for sgn in (1, -1):
-                p = best.copy()
-                p[i] += sgn * steps[i]
-                v = iou(p)
-                if v > best_val:
-                    best, best_val, improved = p, v, True
-        if not improved:
-            steps /= 2
+    best, best_val = refine_pose(iou, best, iou(best), n)
     yaw = float(best[2] % period) if period is not None else 0.0
     return ObjectPose(shape, np.array([best[0], best[1], z]), yaw, float(best_val))

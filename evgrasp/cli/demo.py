@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from evgrasp.cli import types as t
+from evgrasp.cli.object_options import add_object_options
 
 
 def register(sub) -> None:
@@ -13,20 +14,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=t.seed, default=0)
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=t.positive, default=2.0, help="static window [s]")
-    p.add_argument("--object", default="cube",
-                   help="cube, cylinder, prism, glass, random or unknown")  # fmt: skip
-    p.add_argument(
-        "--object-size",
-        type=t.positive,
-        nargs=2,
-        metavar=("WIDTH", "HEIGHT"),
-        help="fixed object size [m] (default: drawn from the kind's range)",
-    )
-    p.add_argument(
-        "--unknown",
-        action="store_true",
-        help="perceive the object without its kind or size (two views)",
-    )
+    add_object_options(p)
     p.add_argument("--video", help="MP4: external view | event frame with the detection | depth")
     p.add_argument("--video-episodes", type=t.count(0), help="episodes in the video (default: all)")
     p.add_argument("--oracle", action="store_true", help="use the true cube pose (debugging)")

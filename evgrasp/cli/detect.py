@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from evgrasp.cli import types as t
+from evgrasp.cli.object_options import add_object_options
 
 
 def register(sub) -> None:
@@ -19,20 +20,7 @@ def register(sub) -> None:
     p.add_argument("--preset", default="evk1-vga", help="sensor preset name or preset .toml")
     p.add_argument("--accumulate", type=t.positive,
                    help="window [s] (default 20 s as the thesis; --recording: all)")  # fmt: skip
-    p.add_argument("--object", default="cube",
-                   help="cube, cylinder, prism, glass, random or unknown (--sim)")  # fmt: skip
-    p.add_argument(
-        "--object-size",
-        type=float,
-        nargs=2,
-        metavar=("WIDTH", "HEIGHT"),
-        help="fixed object size [m] (default: drawn from the kind's range)",
-    )
-    p.add_argument(
-        "--unknown",
-        action="store_true",
-        help="perceive the object without its kind or size (two views)",
-    )
+    add_object_options(p, " (--sim)")
     p.add_argument("--calib", help="OpenCV calibration YAML (intrinsics) instead of ground truth")
     p.add_argument("--save-images", help="folder for annotated PNGs of every trial")
     p.add_argument("--out", help="annotated PNG for --recording (default detection.png)")

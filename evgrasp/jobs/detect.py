@@ -32,6 +32,7 @@ from evgrasp.envs.scene import (
     cube_yaw,
 )
 from evgrasp.envs.world import SimScene
+from evgrasp.jobs.detection_summary import detection_summary
 from evgrasp.jobs.outputs import refuse_overwrite
 from evgrasp.perception.cube_detection import CubeDetection, detect_cube
 from evgrasp.perception.cube_perception import CameraModel, CubePerception
@@ -66,17 +67,6 @@ def detect_and_localise(obs: Observation, model, cube_size: float, camera: Camer
 def yaw_error_deg(a: float, b: float) -> float:
     d = (a - b) % (math.pi / 2)
     return math.degrees(min(d, math.pi / 2 - d))
-
-
-def _stats(values: list[float]) -> dict:
-    if not values:
-        return {"median": None, "p95": None, "max": None}
-    v = np.asarray(values)
-    return {
-        "median": float(np.median(v)),
-        "p95": float(np.percentile(v, 95)),
-        "max": float(v.max()),
-    }
 
 
 def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
@@ -129,20 +119,9 @@ def run_sim(trials: int, seed: int, window: float, empty_trials: int = 20,
                         else "")  # fmt: skip
                 write_png(save_images / f"trial_{k:03d}.png", annotate(obs.counts, det, text))
             bar.update(1)
-    return {
-        "trials": trials,
-        "detected": detected,
-        "detection_rate": detected / trials if trials else 0.0,
-        "position_error_mm": _stats(pos_err),
-        "yaw_error_deg": _stats(yaw_err),
-        "false_positives": false_pos,
-        "empty_trials": empty_trials,
-        "window_s": window,
-        "failures": failures,
-        "seconds_per_detection": _stats(times),
-        "intrinsics": "calibrated" if calib else "ground_truth",
-        "per_trial": per_trial,
-    }
+    return detection_summary(trials, detected, pos_err, yaw_err, false_pos, empty_trials, window,
+                             failures, times, "calibrated" if calib else "ground_truth",
+                             per_trial)  # fmt: skip
 
 
 def run_recording(path: str, calib: str | None, out_png: str | None, window: float | None) -> dict:

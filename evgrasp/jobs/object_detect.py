@@ -27,17 +27,9 @@ from evgrasp.envs.observation import observation_poses, servo_to
 from evgrasp.envs.rendering import SceneRenderer
 from evgrasp.envs.scene import object_body, object_yaw
 from evgrasp.envs.world import SimScene
+from evgrasp.jobs.detection_summary import detection_summary, error_stats
 from evgrasp.perception.detection_image import annotate
 from evgrasp.perception.events import EventEmulator
-
-
-def _stats(values: list[float]) -> dict:
-    """Median, p95 and max of ``values`` (None each when empty)."""
-    if not values:
-        return {"median": None, "p95": None, "max": None}
-    v = np.asarray(values)
-    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
-            "max": float(v.max())}  # fmt: skip
 
 
 def yaw_error_deg(a: float, b: float, period: float) -> float:
@@ -141,25 +133,11 @@ def run_object_sim(kind: str, trials: int, seed: int, window: float, empty_trial
             "trials": s["trials"],
             "detected": s["detected"],
             "detection_rate": s["detected"] / s["trials"] if s["trials"] else None,
-            "position_error_mm": _stats(s["errors"]),
+            "position_error_mm": error_stats(s["errors"]),
         }
         for name, s in sorted(by_kind.items())
         if s["trials"]
     }
-    return {
-        "object": label,
-        "unknown": unknown,
-        "trials": trials,
-        "detected": detected,
-        "detection_rate": detected / trials if trials else 0.0,
-        "position_error_mm": _stats(pos_err),
-        "yaw_error_deg": _stats(yaw_err),
-        "false_positives": false_pos,
-        "empty_trials": empty_trials,
-        "window_s": window,
-        "failures": failures,
-        "seconds_per_detection": _stats(times),
-        "intrinsics": "ground_truth",
-        "per_kind": per_kind,
-        "per_trial": per_trial,
-    }
+    summary = detection_summary(trials, detected, pos_err, yaw_err, false_pos, empty_trials,
+                                window, failures, times, "ground_truth", per_trial)  # fmt: skip
+    return {"object": label, "unknown": unknown, **summary, "per_kind": per_kind}
