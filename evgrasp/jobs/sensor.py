@@ -27,7 +27,8 @@ from evgrasp.core.files import atomic_path, log
 
 UNCERTAINTY_METHOD = (
     "profile likelihood, quadratic (Gauss-Newton) approximation at the solution, scaled by "
-    "the reduced chi-square when above 1"
+    "the reduced chi-square when above 1; plus the held parameters' prior ranges, propagated "
+    "by the linearised shift of the fit when each moves to the ends of its range"
 )
 
 

@@ -60,7 +60,7 @@ from evgrasp.perception.events.recording_stats import RecordingStats, static_che
 
 HOT_MIN_HZ = 5.0
 """A hot pixel fires at least this often [Hz] (ON), in every lit recording."""
-VIRTUAL_PIXELS = 2000
+VIRTUAL_PIXELS = 4000
 """Virtual pixels carrying the mismatch distribution in the fit."""
 MIN_DURATION_S = 5.0
 """Shortest lit recording the fit accepts [s] (a dark one, all noise, may be 0.5 s)."""
@@ -103,6 +103,15 @@ PRIOR = {
 }
 """Prior range of a held parameter around the base preset's value: x/÷ factor (``+-`` for
 the exponent), how well a Gen3-class sensor's published measurements pin it."""
+CONFOUNDED = {"photo_silent_fraction": ("leak_photo_sigma",)}
+"""Parameters held with another when it is held: the pixels without the light-driven leak and
+that leak's spread shape the same slow end of the bright rate distribution, so one fitted
+with the other held at the base value takes the other's share (a 1.4x spread on emulated
+cameras with 2-7 % photo-silent pixels held at none)."""
+ABSENT_PRIOR = {"tail_fraction": 0.05, "photo_silent_fraction": 0.1}
+"""Upper end of the prior range of a pixel population the base preset does not have (its
+fraction 0): a Gen3-class sensor's fast-leak tail and photo-silent pixels (the shared real
+Gen3 data: a few percent each)."""
 IDENTIFIED_BY = {
     "noise_bandwidth_max": "a dim recording where pixels fire both polarities (~0.1-1 lux at "
     "the sensor, 10 s)",
@@ -334,10 +343,13 @@ def free_parameters(recs: list[Recording], base: SensorPreset) -> tuple[list[str
 
 
 def prior_range(name: str, value: float) -> list[float]:
-    """Prior range [lo, hi] of a held parameter around ``value`` (:data:`PRIOR`)."""
+    """Prior range [lo, hi] of a held parameter around ``value`` (:data:`PRIOR`; from 0 to
+    :data:`ABSENT_PRIOR` for a population the base preset does not have)."""
     f = PRIOR[name]
     if name in _LINEAR:
         return [value - f, value + f]
+    if value <= 0 and name in ABSENT_PRIOR:
+        return [0.0, ABSENT_PRIOR[name]]
     return [value / f, value * f]
 
 
@@ -382,11 +394,16 @@ class Population:
         phi = self.leak - mfl
 
         def sf(j, mu):  # P(Poisson(mu) >= j), 1 for j <= 0 (only pixels that matter computed)
-            out = (j <= 0).astype(np.float64)
-            cols = (self.w > 0) & (mu > 1e-12)
-            if cols.any():
-                jj = np.broadcast_to(j, (j.shape[0], mu.size))[:, cols]
-                out[:, cols] = np.where(jj <= 0, 1.0, gammainc(np.maximum(jj, 1.0), mu[cols]))
+            jj = np.broadcast_to(j, (j.shape[0], mu.size))
+            mm = np.broadcast_to(mu, jj.shape)
+            # Far from the mean the answer is 0 or 1 to double precision (a Chernoff bound
+            # below 1e-20 at 12 standard deviations plus 12 counts): the incomplete gamma
+            # function, the fit's costliest call, is evaluated only in the band between.
+            band = 12.0 * np.sqrt(mm) + 12.0
+            out = (jj <= mm - band).astype(np.float64)
+            out[jj <= 0] = 1.0
+            need = (jj > 0) & (np.abs(jj - mm) < band) & (self.w > 0) & (mm > 1e-12)
+            out[need] = gammainc(np.maximum(jj[need], 1.0), mm[need])
             return out
 
         j = np.broadcast_to(k - mfl, (k.shape[0], mfl.size))
@@ -488,6 +505,26 @@ class TailModel:
         return out, pops, hot
 
 
+ALT_START = {
+    "leak_sigma": 1.5,
+    "tail_fraction": 0.04,
+    "tail_rate": 1.0,
+    "tail_sigma": 0.5,
+    "photo_silent_fraction": 0.02,
+}
+"""The fit's second start (with the dark leak's mean halved): a narrower dark leak and more
+tail pixels than a Gen3-class base preset, the other side of their trade-off."""
+
+
+def alternative_start(p: PixelParams, free: list[str]) -> dict[str, float]:
+    """Values of ``free`` for the fit's second start (:data:`ALT_START`), the rest as ``p``."""
+    vals = {k: param_value(p, k) for k in free}
+    vals.update({k: v for k, v in ALT_START.items() if k in vals})
+    if "leak_rate" in vals:
+        vals["leak_rate"] *= 0.5
+    return vals
+
+
 def _leak_grid_start(free: list[str], x: np.ndarray, cost, lo: np.ndarray, hi: np.ndarray):
     """Best point of coarse grids over the free leak parameters and, separately, the tail
     population's (others at ``x``), or None when none is free or no grid point beats ``x``."""
@@ -523,14 +560,22 @@ def _leak_grid_start(free: list[str], x: np.ndarray, cost, lo: np.ndarray, hi: n
 
 
 def measured_tails(rec: Recording, keep: np.ndarray):
-    """Measured P(n_on >= k), P(n_off >= k) over TAIL_K, mean ON / OFF rates [Hz] and the
-    pixel count, over the pixels in ``keep``."""
+    """Measured P(n_on >= k), P(n_off >= k) over TAIL_K, mean ON / OFF rates [Hz], the pixel
+    count and the standard errors of the two mean rates [Hz], over the pixels in ``keep``.
+
+    The mean's standard error is the spread of the per-pixel counts over the square root of
+    the pixel count: the pixels are one draw of the mismatch population, and a heavy-tailed
+    one (a few fast pixels carry a large share of the events) leaves the mean uncertain by
+    more than the events' Poisson noise."""
     on = rec.stats.counts[0][keep]
     off = rec.stats.counts[1][keep]
     f_on = np.array([(on >= k).mean() for k in TAIL_K])
     f_off = np.array([(off >= k).mean() for k in TAIL_K])
     t = rec.stats.duration_s
-    return f_on, f_off, float(on.mean() / t), float(off.mean() / t), int(keep.sum())
+    n = int(keep.sum())
+    root = math.sqrt(max(n, 1))
+    return (f_on, f_off, float(on.mean() / t), float(off.mean() / t), n,
+            float(on.std() / t / root), float(off.std() / t / root))  # fmt: skip
 
 
 def _k_grid(kmax: int) -> np.ndarray:
@@ -612,9 +657,12 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         return with_values(p0, vals)
 
     def residuals(x: np.ndarray, names: list[str]) -> np.ndarray:
+        return residuals_at(params(x, names))
+
+    def residuals_at(p: PixelParams) -> np.ndarray:
         out = []
-        pred, _, _ = model.predict(params(x, names), bounds)
-        for (m_on, m_off, mean_on, mean_off, n), (f_on, f_off, e_on, e_off) in zip(
+        pred, _, _ = model.predict(p, bounds)
+        for (m_on, m_off, mean_on, mean_off, n, se_on, se_off), (f_on, f_off, e_on, e_off) in zip(
             meas, pred, strict=True
         ):
             for fm, fp in ((m_on, f_on), (m_off, f_off)):
@@ -623,9 +671,9 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
                 # put events where none were measured (the first point).
                 use = (fm > 0) | (np.arange(fm.size) == 0)
                 out.append(np.where(use, (fp - fm) / se, 0.0))
-            for em_, mm in ((e_on, mean_on), (e_off, mean_off)):
+            for em_, mm, se in ((e_on, mean_on, se_on), (e_off, mean_off, se_off)):
                 if mm > 0:
-                    out.append(np.array([(em_ - mm) / (0.01 * mm + 1e-6)]))
+                    out.append(np.array([(em_ - mm) / max(0.01 * mm + 1e-6, se)]))
         return np.concatenate(out)
 
     def limits(names: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -652,11 +700,40 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
                 sol = sol2
         return sol
 
+    def held_covariance(names: list[str], x: np.ndarray, sol) -> np.ndarray:
+        """Covariance the held parameters' prior ranges add to the fitted ones: the
+        linearised least-squares shift of the fitted parameters when a held one moves to
+        either end of its range (one residual evaluation per end); the larger shift, x 0.9
+        (a uniform prior's 90 % half-width), is a 90 % half-width per held parameter."""
+        pinv = np.linalg.pinv(np.asarray(sol.jac, np.float64), rcond=1e-10)
+        r0 = residuals(x, names)
+        at = {k: (v if k in _LINEAR else math.exp(v)) for k, v in zip(names, x, strict=True)}
+        out = np.zeros((len(names), len(names)))
+        for k in PARAMS:
+            if k in names:
+                continue
+            v = param_value(p0, k)
+            shifts = [-(pinv @ (residuals_at(with_values(p0, {**at, k: end})) - r0))
+                      for end in prior_range(k, v) if end != v]  # fmt: skip
+            if shifts:
+                d = max(shifts, key=lambda s: float(s @ s)) * (0.9 / 1.645)
+                out += np.outer(d, d)
+        return out
+
     held: dict[str, dict] = {}
     x = np.array([to_x(k, param_value(start_p, k)) for k in free])
     sol, cov = None, np.zeros((0, 0))
     while free:
-        sol = solve(free, x, 400 if sol is None else 150, grid=sol is None)
+        first = sol is None
+        sol = solve(free, x, 400 if first else 150, grid=first)
+        if first:
+            # A wide dark leak and the tail population trade against each other (both add
+            # light-independent fast pixels): start once more from the tail's side of the
+            # trade and keep the better solution.
+            x_alt = np.array([to_x(k, v) for k, v in alternative_start(start_p, free).items()])
+            sol_alt = solve(free, x_alt, 400, grid=False)
+            if sol_alt.cost < sol.cost:
+                sol = sol_alt
         x = sol.x
         cov = _covariance(sol)
         span = np.sqrt(np.maximum(np.diag(cov), 0.0)) * 1.645
@@ -666,12 +743,26 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
             break
         # Hold the worst one, and with it every one that is far out (10x its limit).
         drop = sorted({worst} | set(np.flatnonzero(span > 10 * limit).tolist()), reverse=True)
-        for i in drop:
-            k = free.pop(i)
+        for i in list(drop):
+            k = free[i]
             wide = (f"+-{span[i]:.2g}" if k in _LINEAR
                     else f"x/÷ {math.exp(min(span[i], 50.0)):.3g}")  # fmt: skip
             held_why[k] = f"not pinned by these recordings (90 % interval {wide})"
+            for partner in CONFOUNDED.get(k, ()):
+                if partner in free and free.index(partner) not in drop:
+                    held_why[partner] = (f"confounded with {k}, which these recordings do not "
+                                         "pin: fitted alone it would absorb it")  # fmt: skip
+                    drop.append(free.index(partner))
+        drop = sorted(set(drop), reverse=True)
+        for i in drop:
+            free.pop(i)
         x = np.delete(x, drop)
+    if free:
+        # The held parameters are known only to their prior ranges: what they do to the
+        # fitted ones (the dark leak fitted at one leak-dominated level absorbs a wrong
+        # light-driven one) widens these. (Not a reason to hold: a population held at a
+        # base value of none would be lost from every prediction.)
+        cov = cov + held_covariance(free, x, sol)
     pixel = params(x, free) if free else p0
     cost = float(sol.cost) if sol is not None and free else 0.0
     interval = {}
@@ -697,7 +788,7 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
                               "identify_with": "a brighter or longer recording"}  # fmt: skip
     _, pops, hot_v = model.predict(pixel, bounds)
     goodness = {}
-    for rec, pop, (m_on, m_off, mean_on, mean_off, _), (f_on, f_off, e_on, e_off) in zip(
+    for rec, pop, (m_on, m_off, mean_on, mean_off, *_), (f_on, f_off, e_on, e_off) in zip(
         recs, pops, meas, model.predict(pixel, bounds)[0], strict=True
     ):
         g = goodness_of(rec, pop, ~hot_v, hot_mask, hot_rate, dead)
