@@ -8,7 +8,8 @@ included, a fixed sensor instance per camera): record a uniform white card at th
 levels (3, 100 and 1000 lux at the sensor, ``--seconds`` each: one noise-rich, two
 leak-dominated 10x apart, which separate the dark and light-driven leak) plus a 1 s
 lens-capped recording, as EVT 3.0 files; fit them with the ``evgrasp sensor fit`` command;
-compare the fitted parameters with the truth and the hot pixels found with the camera's own;
+compare the fitted parameters with the truth (and whether the truth is inside each one's 90 %
+interval: ``max_abs_rel_error_outside_interval``) and the hot pixels found with the camera's own;
 then record a level between them (30 lux) and compare ``evgrasp sensor check``'s prediction
 and its 90 % intervals with it.
 """
@@ -130,6 +131,8 @@ def main() -> None:
                           "--out", str(out), cwd=d)  # fmt: skip
             truth = truth_values(cam.pixel)
             errors = {k: v / truth[k] - 1 for k, v in fit["fitted"].items() if k in truth}
+            ci = fit["uncertainty"]["interval_90"]
+            contains = {k: bool(ci[k][0] <= truth[k] <= ci[k][1]) for k in ci if k in truth}
             true_hot = {(int(x), int(y)) for y, x in zip(*np.nonzero(em.sensor.hot), strict=True)}
             from evgrasp.perception.events import load_preset
 
@@ -141,6 +144,8 @@ def main() -> None:
             rows.append({
                 "camera": i,
                 "rel_errors": errors,
+                "truth_in_interval": contains,
+                "interval": ci,
                 "held": fit["held"],
                 "hot_true": len(true_hot),
                 "hot_found": len(found),
@@ -168,6 +173,17 @@ def main() -> None:
         "presets": rows,
         "max_abs_rel_error": {
             k: max(abs(r["rel_errors"][k]) for r in rows if k in r["rel_errors"])
+            for k in recovery_keys(rows)
+        },
+        "max_abs_rel_error_outside_interval": {
+            k: max(
+                (
+                    abs(r["rel_errors"][k])
+                    for r in rows
+                    if k in r["rel_errors"] and not r["truth_in_interval"].get(k, False)
+                ),
+                default=0.0,
+            )
             for k in recovery_keys(rows)
         },
         "min_hot_recall": min(r["hot_recall"] for r in rows),
