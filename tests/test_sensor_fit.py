@@ -449,9 +449,6 @@ def test_real_moving_recording_is_not_fitted(tmp_path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 28: one of the five cameras' dark-leak mean is 18.7 % off, "
-                   "outside its interval (one leak-dominated level, a sigma-2.5 dark leak)",
-                   strict=False)  # fmt: skip
 def test_full_recovery_five_cameras(tmp_path) -> None:
     """The acceptance at full size: 5 random cameras, 320 x 240, 30 s per level."""
     import subprocess

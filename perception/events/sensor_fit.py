@@ -41,6 +41,7 @@ held too.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -108,6 +109,13 @@ CONFOUNDED = {"photo_silent_fraction": ("leak_photo_sigma",)}
 that leak's spread shape the same slow end of the bright rate distribution, so one fitted
 with the other held at the base value takes the other's share (a 1.4x spread on emulated
 cameras with 2-7 % photo-silent pixels held at none)."""
+PROFILE_FACTORS = (1.25, 1.6, 2.0)
+"""Factors at which a profiled parameter's likelihood is checked, outward from the fit."""
+PROFILE_DCOST = 1.353
+"""Cost rise (half the chi-square) at a 90 % profile-likelihood interval's end: the chi-square
+quantile 2.706 of one parameter, times the reduced chi-square."""
+PROFILE_NFEV = 20
+"""Function evaluations of one profile refit at most."""
 ABSENT_PRIOR = {"tail_fraction": 0.05, "photo_silent_fraction": 0.1}
 """Upper end of the prior range of a pixel population the base preset does not have (its
 fraction 0): a Gen3-class sensor's fast-leak tail and photo-silent pixels (the shared real
@@ -720,6 +728,57 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
                 out += np.outer(d, d)
         return out
 
+    class _Reached(Exception):
+        """The profile's cost fell below its target: the value is compatible."""
+
+    def profile_cost(names: list[str], x: np.ndarray, i: int, value: float,
+                     target: float) -> float:  # fmt: skip
+        """Lowest cost found with parameter ``i`` fixed at ``value`` (fit space), the others
+        refitted from ``x``; stops as soon as it is below ``target``."""
+        fixed = x.copy()
+        fixed[i] = value
+        move = [j for j in range(len(names)) if j != i]
+        best = [math.inf]
+
+        def fun(v: np.ndarray) -> np.ndarray:
+            y = fixed.copy()
+            y[move] = v
+            r = residuals(y, names)
+            best[0] = min(best[0], 0.5 * float(r @ r))
+            if best[0] < target:
+                raise _Reached
+            return r
+
+        lo, hi = (b[move] for b in limits(names))
+        with contextlib.suppress(_Reached):
+            least_squares(fun, np.clip(fixed[move], lo + 1e-9, hi - 1e-9), bounds=(lo, hi),
+                          diff_step=1e-3, max_nfev=PROFILE_NFEV, ftol=1e-4, xtol=1e-4)  # fmt: skip
+        return best[0]
+
+    def profile_widened(names: list[str], x: np.ndarray, cost0: float, s2: float,
+                        cov: np.ndarray, i: int) -> np.ndarray:  # fmt: skip
+        """``cov`` with parameter ``i``'s variance raised (correlations kept) to the widest
+        of :data:`PROFILE_FACTORS` on either side where the profile likelihood stays within
+        the 90 % cost rise (:data:`PROFILE_DCOST` x the reduced chi-square)."""
+        lo, hi = limits(names)
+        reach = 0.0
+        for sign in (1.0, -1.0):
+            for f in PROFILE_FACTORS:
+                v = x[i] + sign * math.log(f)
+                if not lo[i] < v < hi[i]:
+                    break
+                if profile_cost(names, x, i, v, cost0 + PROFILE_DCOST * s2) >= cost0 + (
+                    PROFILE_DCOST * s2
+                ):
+                    break
+                reach = max(reach, math.log(f))
+        h = 1.645 * math.sqrt(max(cov[i, i], 1e-300))
+        if reach <= h:
+            return cov
+        scale = np.ones(len(names))
+        scale[i] = reach / h
+        return cov * np.outer(scale, scale)
+
     held: dict[str, dict] = {}
     x = np.array([to_x(k, param_value(start_p, k)) for k in free])
     sol, cov = None, np.zeros((0, 0))
@@ -763,6 +822,11 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         # light-driven one) widens these. (Not a reason to hold: a population held at a
         # base value of none would be lost from every prediction.)
         cov = cov + held_covariance(free, x, sol)
+        if "leak_rate" in free and "tail_fraction" in free:
+            # The dark leak's mean is carried by its fastest pixels, which the tail shares:
+            # the quadratic approximation is too narrow there. Its profile decides.
+            cov = profile_widened(free, x, float(sol.cost), _reduced_chi2(sol), cov,
+                                  free.index("leak_rate"))  # fmt: skip
     pixel = params(x, free) if free else p0
     cost = float(sol.cost) if sol is not None and free else 0.0
     interval = {}
@@ -828,11 +892,17 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
                      list(free), np.asarray(x, np.float64), cov)  # fmt: skip
 
 
+def _reduced_chi2(sol) -> float:
+    """Reduced chi-square of a least-squares solution, at least 1 (how much worse than its
+    standard errors the model fits)."""
+    J = np.asarray(sol.jac, np.float64)
+    used = np.any(J != 0, axis=1) | (sol.fun != 0)
+    dof = max(int(used.sum()) - J.shape[1], 1)
+    return max(1.0, 2.0 * float(sol.cost) / dof)
+
+
 def _covariance(sol) -> np.ndarray:
     """Parameter covariance at a least-squares solution: ``(J^T J)^-1`` scaled by the reduced
     chi-square when above 1 (the quadratic approximation of the profile likelihood)."""
     J = np.asarray(sol.jac, np.float64)
-    used = np.any(J != 0, axis=1) | (sol.fun != 0)
-    dof = max(int(used.sum()) - J.shape[1], 1)
-    s2 = max(1.0, 2.0 * float(sol.cost) / dof)
-    return np.linalg.pinv(J.T @ J, rcond=1e-12) * s2
+    return np.linalg.pinv(J.T @ J, rcond=1e-12) * _reduced_chi2(sol)
