@@ -116,10 +116,10 @@ PROFILE_DCOST = 1.353
 quantile 2.706 of one parameter, times the reduced chi-square."""
 PROFILE_NFEV = 20
 """Function evaluations of one profile refit at most."""
-ABSENT_PRIOR = {"tail_fraction": 0.05, "photo_silent_fraction": 0.1}
+ABSENT_PRIOR = {"tail_fraction": 0.1, "photo_silent_fraction": 0.1}
 """Upper end of the prior range of a pixel population the base preset does not have (its
-fraction 0): a Gen3-class sensor's fast-leak tail and photo-silent pixels (the shared real
-Gen3 data: a few percent each)."""
+fraction 0): a Gen3-class sensor's fast-leak tail and photo-silent pixels (fitted on the
+shared real Gen3 data: 8.5 % and 7.9 % of the pixels)."""
 IDENTIFIED_BY = {
     "noise_bandwidth_max": "a dim recording where pixels fire both polarities (~0.1-1 lux at "
     "the sensor, 10 s)",
