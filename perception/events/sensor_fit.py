@@ -109,6 +109,11 @@ CONFOUNDED = {"photo_silent_fraction": ("leak_photo_sigma",)}
 that leak's spread shape the same slow end of the bright rate distribution, so one fitted
 with the other held at the base value takes the other's share (a 1.4x spread on emulated
 cameras with 2-7 % photo-silent pixels held at none)."""
+PROFILED = {"leak_rate": "tail_fraction"}
+"""Parameter whose interval is its profile likelihood's where that is wider, and the free
+parameter that makes it so: the dark leak's mean is carried by its fastest pixels, which the
+tail population shares, and the quadratic approximation is too narrow there (an emulated
+camera's dark-leak mean 18.7 % off, outside its quadratic interval)."""
 PROFILE_FACTORS = (1.25, 1.6, 2.0)
 """Factors at which a profiled parameter's likelihood is checked, outward from the fit."""
 PROFILE_DCOST = 1.353
@@ -714,14 +719,13 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         either end of its range (one residual evaluation per end); the larger shift, x 0.9
         (a uniform prior's 90 % half-width), is a 90 % half-width per held parameter."""
         pinv = np.linalg.pinv(np.asarray(sol.jac, np.float64), rcond=1e-10)
-        r0 = residuals(x, names)
-        at = {k: (v if k in _LINEAR else math.exp(v)) for k, v in zip(names, x, strict=True)}
+        at = params(x, names)  # the solution: its residuals are sol.fun
         out = np.zeros((len(names), len(names)))
         for k in PARAMS:
             if k in names:
                 continue
             v = param_value(p0, k)
-            shifts = [-(pinv @ (residuals_at(with_values(p0, {**at, k: end})) - r0))
+            shifts = [-(pinv @ (residuals_at(with_values(at, {k: end})) - sol.fun))
                       for end in prior_range(k, v) if end != v]  # fmt: skip
             if shifts:
                 d = max(shifts, key=lambda s: float(s @ s)) * (0.9 / 1.645)
@@ -761,15 +765,12 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         of :data:`PROFILE_FACTORS` on either side where the profile likelihood stays within
         the 90 % cost rise (:data:`PROFILE_DCOST` x the reduced chi-square)."""
         lo, hi = limits(names)
+        target = cost0 + PROFILE_DCOST * s2
         reach = 0.0
         for sign in (1.0, -1.0):
             for f in PROFILE_FACTORS:
                 v = x[i] + sign * math.log(f)
-                if not lo[i] < v < hi[i]:
-                    break
-                if profile_cost(names, x, i, v, cost0 + PROFILE_DCOST * s2) >= cost0 + (
-                    PROFILE_DCOST * s2
-                ):
+                if not lo[i] < v < hi[i] or profile_cost(names, x, i, v, target) >= target:
                     break
                 reach = max(reach, math.log(f))
         h = 1.645 * math.sqrt(max(cov[i, i], 1e-300))
@@ -801,32 +802,30 @@ def fit(recs: list[Recording], base: SensorPreset, name: str = "fitted") -> FitR
         if span[worst] <= limit[worst]:
             break
         # Hold the worst one, and with it every one that is far out (10x its limit).
-        drop = sorted({worst} | set(np.flatnonzero(span > 10 * limit).tolist()), reverse=True)
-        for i in list(drop):
-            k = free[i]
+        hold = [free[i] for i in {worst, *np.flatnonzero(span > 10 * limit).tolist()}]
+        for k in hold:
+            i = free.index(k)
             wide = (f"+-{span[i]:.2g}" if k in _LINEAR
                     else f"x/÷ {math.exp(min(span[i], 50.0)):.3g}")  # fmt: skip
             held_why[k] = f"not pinned by these recordings (90 % interval {wide})"
+        for k in list(hold):
             for partner in CONFOUNDED.get(k, ()):
-                if partner in free and free.index(partner) not in drop:
+                if partner in free and partner not in hold:
                     held_why[partner] = (f"confounded with {k}, which these recordings do not "
                                          "pin: fitted alone it would absorb it")  # fmt: skip
-                    drop.append(free.index(partner))
-        drop = sorted(set(drop), reverse=True)
-        for i in drop:
-            free.pop(i)
-        x = np.delete(x, drop)
+                    hold.append(partner)
+        keep = [j for j, k in enumerate(free) if k not in hold]
+        free, x = [free[j] for j in keep], x[keep]
     if free:
         # The held parameters are known only to their prior ranges: what they do to the
         # fitted ones (the dark leak fitted at one leak-dominated level absorbs a wrong
         # light-driven one) widens these. (Not a reason to hold: a population held at a
         # base value of none would be lost from every prediction.)
         cov = cov + held_covariance(free, x, sol)
-        if "leak_rate" in free and "tail_fraction" in free:
-            # The dark leak's mean is carried by its fastest pixels, which the tail shares:
-            # the quadratic approximation is too narrow there. Its profile decides.
-            cov = profile_widened(free, x, float(sol.cost), _reduced_chi2(sol), cov,
-                                  free.index("leak_rate"))  # fmt: skip
+        for k, partner in PROFILED.items():
+            if k in free and partner in free:
+                cov = profile_widened(free, x, float(sol.cost), _reduced_chi2(sol), cov,
+                                      free.index(k))  # fmt: skip
     pixel = params(x, free) if free else p0
     cost = float(sol.cost) if sol is not None and free else 0.0
     interval = {}
