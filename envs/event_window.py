@@ -12,6 +12,8 @@ from collections import deque
 import numpy as np
 
 from evgrasp.envs.errors import SceneError
+from evgrasp.perception.events import accel
+from evgrasp.perception.events.signal_kernel import scatter_add
 
 
 def pool_factor(native: tuple[int, int], size: tuple[int, int]) -> int:
@@ -29,8 +31,10 @@ class EventWindow:
     """ON/OFF counts over the last ``window_s`` seconds of added event chunks.
 
     The window keeps its sums at the pooled size only; each step's events are kept as flat
-    bin indices (to be taken out again when the step leaves the window), or, where that is
-    smaller, as the step's counts per bin (a still step's binned counts, a fast motion).
+    indices (to be taken out again when the step leaves the window: channel-pixel indices
+    scattered through the pooling table by a compiled loop where numba is installed, else
+    bin indices), or, where that is smaller, as the step's counts per bin (a still step's
+    binned counts, a fast motion; numpy path).
 
     Args:
         shape: Sensor shape (H, W).
@@ -43,8 +47,9 @@ class EventWindow:
         self._chunks: deque[tuple[float, np.ndarray, bool]] = deque()
         h, w = shape[0] // self.factor, shape[1] // self.factor
         self._pooled = (h, w)
-        self._sum = np.zeros(2 * h * w, dtype=np.int64)
+        self._sum = np.zeros(2 * h * w, dtype=np.int32)  # int32: half the memory traffic
         self._lut: np.ndarray | None = None  # flat channel-pixel index -> flat bin index
+        self._compiled = accel.available()  # numba: per-event scatter, no bincount of all bins
 
     def clear(self) -> None:
         self._chunks.clear()
@@ -61,6 +66,12 @@ class EventWindow:
     def add_flat(self, flat: np.ndarray, t_end: float) -> None:
         """Add a step's events given as flat channel-pixel indices ``c * H * W + y * W + x``
         (``c`` = 0 ON, 1 OFF: :meth:`~evgrasp.perception.events.EventEmulator.step_pixels`)."""
+        if self._compiled:
+            # Kept as the step's flat indices; the pooling table is applied in the scatter.
+            flat = np.asarray(flat).astype(np.int32)
+            scatter_add(self._sum, flat, 1, self._table())
+            self._push(t_end, flat, False)
+            return
         bins = self._bins(np.asarray(flat, dtype=np.int64))
         if bins.size * 2 > self._sum.size:
             # Many events (a fast motion: ~10 per pixel and step): keep the step's counts,
@@ -73,15 +84,20 @@ class EventWindow:
             self._push(t_end, bins.astype(np.int32), False)
 
     def _bins(self, flat: np.ndarray) -> np.ndarray:
+        lut = self._table()
+        return flat if lut is None else lut[flat]
+
+    def _table(self) -> np.ndarray | None:
+        """Flat channel-pixel index -> flat bin index (None at factor 1)."""
         if self.factor == 1:
-            return flat
+            return None
         if self._lut is None:  # one gather per event instead of integer divisions
             h, w = self.shape
             f, (hb, wb) = self.factor, self._pooled
             y, x = np.divmod(np.arange(h * w), w)
             pix = (y // f) * wb + x // f
             self._lut = np.concatenate([pix, pix + hb * wb]).astype(np.int64)
-        return self._lut[flat]
+        return self._lut
 
     def add_binned(self, counts: np.ndarray, t_end: float) -> None:
         """Add a step's ON / OFF counts already at the pooled size, shape (2, H / f, W / f)."""
@@ -95,12 +111,15 @@ class EventWindow:
             _, old, was_binned = self._chunks.popleft()
             if was_binned:
                 self._sum -= old
+            elif self._compiled:
+                scatter_add(self._sum, old, -1, self._table())
             else:
                 _scatter(self._sum, old, -1)
 
     def counts(self) -> np.ndarray:
         """ON and OFF counts, shape (2, H / factor, W / factor), uint16 (saturating)."""
-        c = np.minimum(self._sum, np.iinfo(np.uint16).max).astype(np.uint16)
+        c = np.empty(self._sum.size, np.uint16)  # fresh: observations are not shared
+        np.minimum(self._sum, np.iinfo(np.uint16).max, out=c, casting="unsafe")
         return c.reshape(2, *self._pooled)
 
 

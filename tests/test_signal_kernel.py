@@ -91,13 +91,17 @@ def test_step_pixels_counts_the_events_of_step(fast) -> None:
         assert np.array_equal(np.sort(flat), np.sort(want))
 
 
-def test_event_window_pools_and_forgets() -> None:
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("f", [1, 4])
+def test_event_window_pools_and_forgets(compiled, f) -> None:
     rng = np.random.default_rng(0)
-    h, w, f = 12, 16, 4
+    h, w = 12, 16
     win = EventWindow((h, w), window_s=0.05, factor=f)
+    win._compiled = compiled  # the numba scatter and the numpy add.at / bincount paths
     steps = []
     for k in range(1, 8):
-        flat = rng.integers(0, 2 * h * w, size=int(rng.integers(0, 400)))
+        # Up to ~3 events per bin: both of the numpy path's ways to keep a step.
+        flat = rng.integers(0, 2 * h * w, size=int(rng.integers(0, 1200)))
         win.add_flat(flat, 0.02 * k)
         steps.append(flat)
     kept = np.concatenate(steps[-3:])  # steps ending within (t - 0.05, t]: the last three
@@ -164,3 +168,22 @@ def test_emulators_in_several_threads_run_and_give_their_events() -> None:
         assert got is not None and all(
             np.array_equal(a, b) for a, b in zip(alone, got, strict=True)
         )
+
+
+@pytest.mark.parametrize("distortion", [True, False])
+def test_compiled_photocurrent_of_a_render_has_the_numpy_paths_bits(distortion) -> None:
+    """8-bit renders (flipped views, as the renderer returns them): the compiled photocurrent
+    (channel tables, then OpenCV's bilinear order with fused multiply-adds) is bit for bit the
+    numpy / OpenCV path's, and within float32 rounding (a few ulp through the resampling) of the
+    float image's photocurrent."""
+    preset = _preset("evk1-vga", 160, 120)
+    rng = np.random.default_rng(3)
+    fast = EventEmulator(preset, fast=True, distortion=distortion)
+    ref = EventEmulator(preset, fast=False, distortion=distortion)
+    assert (fast._maps is not None) is distortion
+    for _ in range(3):
+        img = np.flipud(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8))
+        want = ref.photocurrent(img)
+        assert np.array_equal(fast.photocurrent(img), want)
+        linear = ref.photocurrent(img.astype(np.float32) / np.float32(255))
+        assert np.allclose(want, linear, rtol=5e-6, atol=0)

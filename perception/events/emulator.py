@@ -32,7 +32,12 @@ from evgrasp.perception.events.pixel import (
 )
 from evgrasp.perception.events.preset_file import get_preset
 from evgrasp.perception.events.presets import SensorPreset
-from evgrasp.perception.events.radiometry import check_image, electron_rate_checked
+from evgrasp.perception.events.radiometry import (
+    channel_tables,
+    check_image,
+    electron_rate_checked,
+    electron_rate_u8,
+)
 from evgrasp.perception.events.signal_kernel import bright_noise_factor
 from evgrasp.perception.events.static import sample_static
 from evgrasp.perception.events.types import EVENT_DTYPE
@@ -141,9 +146,14 @@ class EventEmulator:
         if self.fast and not accel.installed():
             raise EventError("fast=True needs numba: pip install 'evgrasp[fast]'")
         if self.fast:
+            from evgrasp.perception.events.photocurrent_kernel import FastPhotocurrent
             from evgrasp.perception.events.signal_kernel import FastSignal
 
             self._fast = FastSignal(n, self.preset.pixel)
+            tables = channel_tables(self.scene_lux, self.preset.optics, 3)
+            self._fast.photo = FastPhotocurrent(
+                self.shape, tables, self.preset.pixel.dark_current, self._maps
+            )
 
     def reseed(self, seed: int) -> None:
         """Restart the noise draws from ``seed``; the sensor instance (mismatch) is kept.
@@ -172,9 +182,14 @@ class EventEmulator:
         s`` samples through the lens distortion), as a real pixel integrates light. At
         ``s = 1`` a distorted pixel takes one bilinear sample, whose blur varies with the
         sub-pixel phase of the distortion map and biases edges near the image border by up to
-        ~0.1 px; calibration captures therefore render at ``s = 2``.
+        ~0.1 px; calibration captures therefore render at ``s = 2``. An 8-bit render at the
+        sensor size takes the compiled path where the emulator has one
+        (:mod:`.photocurrent_kernel`: the same bits).
         """
-        img = check_image(image)
+        lam = None if self._fast is None else self._fast.photocurrent(image)
+        if lam is not None:
+            return lam.reshape(self.shape).copy()
+        img = check_image(image, keep_uint8=True)
         h, w = self.shape
         s = img.shape[0] // h
         if s < 1 or img.shape[:2] != (s * h, s * w):
@@ -183,7 +198,8 @@ class EventEmulator:
                 f"multiple of it, supersampled), got {img.shape[1]}x{img.shape[0]}"
             )
         p = self.preset
-        lam = electron_rate_checked(img, self.scene_lux, p.optics, p.pixel.dark_current)
+        rate = electron_rate_u8 if img.dtype == np.uint8 else electron_rate_checked
+        lam = rate(img, self.scene_lux, p.optics, p.pixel.dark_current)
         if self._maps is None:
             return lam if s == 1 else cv2.resize(lam, (w, h), interpolation=cv2.INTER_AREA)
         if s == 1:
@@ -377,11 +393,11 @@ class EventEmulator:
         """The step's photocurrent (flat), or None after starting (the first frame)."""
         if not math.isfinite(t_end) or t_end <= self.t:
             raise EventError(f"t_end={t_end} must be after the present time {self.t}")
-        lam = self.photocurrent(image).ravel()
         if self._level is None:
             self.reset(image, t_end)
             return None
-        return lam
+        lam = None if self._fast is None else self._fast.photocurrent(image)
+        return self.photocurrent(image).ravel() if lam is None else lam
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
         """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat): the

@@ -88,10 +88,11 @@ class Optics:
         return scene_lux * self.sensor_fraction
 
 
-def check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
+def check_image(image: np.ndarray, name: str = "image", keep_uint8: bool = False) -> np.ndarray:
     """Validate a linear radiance image and return it as float32 (H, W, 3) or (H, W).
 
-    uint8 input is treated as linear with 255 = 1.0 (MuJoCo renders are linear, not sRGB).
+    uint8 input is treated as linear with 255 = 1.0 (MuJoCo renders are linear, not sRGB);
+    ``keep_uint8`` returns it as uint8 (for :func:`electron_rate_u8`).
     """
     img = np.asarray(image)
     if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (1, 3)):
@@ -99,7 +100,8 @@ def check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
     if img.shape[0] < 1 or img.shape[1] < 1:
         raise EventError(f"{name} is empty: shape {img.shape}")
     if img.dtype == np.uint8:  # one pass: the same float32 product as astype, then multiply
-        img = np.multiply(img, np.float32(1 / 255), dtype=np.float32)
+        if not keep_uint8:
+            img = np.multiply(img, np.float32(1 / 255), dtype=np.float32)
     elif img.dtype.kind == "f":
         img = img.astype(np.float32, copy=False)
         if not np.isfinite(img.max()):  # max is NaN if any value is NaN
@@ -125,6 +127,36 @@ def photoelectron_rate(
         dark_current: Dark current in [e-/s].
     """
     return electron_rate_checked(check_image(image), scene_lux, optics, dark_current)
+
+
+def channel_tables(scene_lux: float, optics: Optics, channels: int) -> np.ndarray:
+    """Photo-electrons per second of each 8-bit value per channel: ``(v / 255) k w_c``
+    (float32 products as for a float image), shape (channels, 256); ``w = 1`` for one
+    channel. An 8-bit image's photocurrent is the sum of its channels' entries."""
+    if not np.isfinite(scene_lux) or scene_lux <= 0:
+        raise EventError(f"lux must be a positive number, got {scene_lux}")
+    k = np.float32(optics.electrons_per_lux * optics.sensor_lux(scene_lux))
+    w = np.asarray(optics.rgb_weights, dtype=np.float32) * k if channels == 3 else [k]
+    lin = np.multiply(np.arange(256, dtype=np.uint8), np.float32(1 / 255), dtype=np.float32)
+    return np.stack([lin * np.float32(c) for c in w]).astype(np.float32)
+
+
+def electron_rate_u8(
+    img: np.ndarray, scene_lux: float, optics: Optics, dark_current: float
+) -> np.ndarray:
+    """:func:`photoelectron_rate` of an 8-bit image, (H, W, 3) or (H, W), by table:
+    ``(t_R[r] + t_G[g]) + t_B[b] + dark`` in float32 (:func:`channel_tables`; the compiled
+    photocurrent sums in the same order: the same bits). Shape (H, W), float32."""
+    ch = 3 if img.ndim == 3 else 1
+    t = channel_tables(scene_lux, optics, ch)
+    if ch == 1:
+        out = t[0][img]
+    else:
+        per = cv2.LUT(np.ascontiguousarray(img), np.ascontiguousarray(t.T.reshape(256, 1, 3)))
+        out = per[..., 0] + per[..., 1]
+        out += per[..., 2]
+    out += np.float32(dark_current)
+    return out
 
 
 def electron_rate_checked(

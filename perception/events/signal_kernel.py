@@ -76,24 +76,31 @@ def _changed_kernel(lam, lam_c, changed, values):  # pragma: no cover - compiled
     return m
 
 
-def _rates_kernel(changed, m, lam, logs, bright, th_on, th_off, gain, leak_dark, leak_photo,
+def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_photo,
                   c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts,
                   x_on, x_band, e_on, e_band, bits,
                   parts):  # fmt: skip  # pragma: no cover - compiled
     """The photocurrent's per-pixel terms of the ``m`` changed pixels, into the caches: log
-    level (given: ``logs``; ``bright``: :func:`.emulator.bright_noise_factor` of each, or
-    empty), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
-    them, leak drift ``leak * theta_on``, photoreceptor step ``alpha``. Iterations are
-    independent (``prange``).
+    level (given: ``logs``), noise hazards as :meth:`.emulator.EventEmulator._rates` computes
+    them (the bright-light factor of :func:`bright_noise_factor` by :func:`_exp32`), leak
+    drift ``leak * theta_on``, photoreceptor step ``alpha``. Iterations are independent
+    (``prange``).
 
     ``consts`` (float32): span, 1 / span, -2 pi span, f_pr_max, lam_pr, noise corner, f_n
     scale (2 pi f_n_max)^2 or f_n_max, bandwidth order k, 1 / k, beta - 1, lam_n^k, photo
-    leak flag, closed form flag (k = beta = 1)."""
+    leak flag, closed form flag (k = beta = 1), log lam_n."""
     f32 = np.float32
     mult = consts[2]
     fpr_max, lam_pr, corner, fn_scale = consts[3], consts[4], consts[5], consts[6]
     k_ord, inv_k, beta_m1, corner_k = consts[7], consts[8], consts[9], consts[10]
-    photo, closed = consts[11] != 0, consts[12] != 0
+    photo, closed, log_corner = consts[11] != 0, consts[12] != 0, consts[13]
+    bright = e_on  # the bright-light factor, exp((beta - 1) (log lam_n - log lam)), first
+    if not closed and beta_m1 != 0.0:
+        for j in prange(parts):
+            lo, hi = _bounds(m, parts, j)
+            for c in range(lo, hi):
+                x_on[c] = beta_m1 * (log_corner - logs[c])
+            _exp32(x_on, lo, hi, bright, bits)
     for c in prange(m):
         i = changed[c]
         x = lam[i]
@@ -133,12 +140,12 @@ def _rates_kernel(changed, m, lam, logs, bright, th_on, th_off, gain, leak_dark,
     for c in prange(m):
         i = changed[c]
         band = th_on[i] + th_off[i]
-        xb = np.float64(x_band[c])
-        if xb > 30.0:
-            ratio = math.exp(min(np.float64(x_on[c]) - xb, 0.0))
+        xo, xb = x_on[c], x_band[c]
+        if xb > f32(30.0):  # expm1 ratio = exp(x_on - x_band) to float32 precision there
+            ratio = f32(math.exp(min(np.float64(xo) - np.float64(xb), 0.0)))
         else:
-            ratio = _expm1_of(x_on[c], e_on[c]) / _expm1_of(x_band[c], e_band[c])
-        roff_c[i] = roff_c[i] * f32(min(ratio * np.float64(band) / np.float64(th_on[i]), 1.0))
+            ratio = _expm1_of(xo, e_on[c]) / _expm1_of(xb, e_band[c])
+        roff_c[i] = roff_c[i] * min(ratio * band / th_on[i], f32(1.0))
 
 
 def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
@@ -165,12 +172,15 @@ def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
 
 
 def _expm1_of(x, e):  # pragma: no cover - compiled
-    """``expm1(x)`` (float64) from ``e = exp(x)`` (:func:`_exp32`): ``e - 1`` from x = 0.1
-    (relative error < 3e-6 there), the Taylor series below (< 2e-8)."""
-    if x >= 0.1:
-        return np.float64(e) - 1.0
-    y = np.float64(x)
-    return y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0)))))
+    """``expm1(x)`` (float32) from ``e = exp(x)`` (:func:`_exp32`): ``e - 1`` from x = 0.1
+    (relative error < 3.3e-6 there), the Taylor series below (< 1e-7: float32 rounding)."""
+    f32 = np.float32
+    if x >= f32(0.1):
+        return e - f32(1.0)
+    return x * (
+        f32(1.0)
+        + x * (f32(0.5) + x * (f32(1.0 / 6.0) + x * (f32(1.0 / 24.0) + x * f32(1.0 / 120.0))))
+    )
 
 
 def _alpha(x, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
@@ -413,6 +423,26 @@ def time_order(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t_us, perm
 
 
+def _scatter_kernel(total, idx, lut, sign):  # pragma: no cover - compiled
+    """``total[lut[idx[k]]] += sign`` for every k (repeats count; ``lut`` empty: identity)."""
+    if lut.size:
+        for k in range(idx.size):
+            total[lut[idx[k]]] += sign
+    else:
+        for k in range(idx.size):
+            total[idx[k]] += sign
+
+
+def scatter_add(
+    total: np.ndarray, idx: np.ndarray, sign: int, lut: np.ndarray | None = None
+) -> None:
+    """``total[lut[idx]] += sign`` with repeats counted, compiled (the event window's per-step
+    counts: one pass over the events instead of a ``bincount`` over every bin). ``total``
+    int32 / int64 (B,); ``idx`` int32 / int64; ``lut`` int64 or None (identity). Needs numba."""
+    empty = np.zeros(0, np.int64)
+    _kernels()["scatter"](total, idx, empty if lut is None else lut, total.dtype.type(sign))
+
+
 prange = range  # numba.prange inside the compiled kernels
 
 
@@ -430,7 +460,8 @@ def _kernels() -> dict:
                      _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
             "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
-            "events": par(_events_kernel), "order": jit(_time_order_kernel)}  # fmt: skip
+            "events": par(_events_kernel), "order": jit(_time_order_kernel),
+            "scatter": jit(_scatter_kernel)}  # fmt: skip
 
 
 _LAUNCH = threading.Lock()
@@ -487,6 +518,10 @@ class FastSignal:
         # x_on, x_band, exp(x_on), exp(x_band), exponent bits of the rates kernel.
         self._scratch = (*(np.zeros(n, f32) for _ in range(4)), np.zeros(n, np.int32))
         self.values, self.logs = np.zeros(n, f32), np.zeros(n, f32)
+        # The compiled photocurrent of renders (set by the emulator), and the changed pixels
+        # it listed for the photocurrent array it returned.
+        self.photo = None
+        self._listed, self._listed_for = 0, None
         self._grow(1 << 16)
         closed = p.bandwidth_order == 1.0 and p.noise_exponent == 1.0
         fn_scale = (2 * np.pi * p.noise_bandwidth_max) ** 2 if closed else p.noise_bandwidth_max
@@ -508,26 +543,37 @@ class FastSignal:
         span = t_end - em.t
         mult = np.float32(-2.0 * np.pi * span)
         return np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
-                         self._closed), np.float32)  # fmt: skip
+                         self._closed, math.log(self.p.noise_corner)), np.float32)  # fmt: skip
 
     def _cache(self, em, lam: np.ndarray, consts: np.ndarray, parts: int) -> None:
         """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
-        k, p = _kernels(), self.p
+        k = _kernels()
         mult = consts[2]
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
             self.mult = mult
-        m = k["changed"](lam, self.lam_c, self.changed, self.values)
+        m = self._listed if lam is self._listed_for else None
+        self._listed_for = None
+        if m is None:
+            m = k["changed"](lam, self.lam_c, self.changed, self.values)
         # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
-        bright = self.logs[:0]
-        if not self._closed and p.noise_exponent != 1.0:
-            bright = bright_noise_factor(logs, p)
         k["rates"](
-            self.changed, m, lam, logs, bright, em._theta_on, em._theta_off, em._gain,
+            self.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain,
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
         )  # fmt: skip
+
+    def photocurrent(self, image: np.ndarray) -> np.ndarray | None:
+        """The photocurrent of an 8-bit render at the sensor size (flat float32, a reused
+        buffer: valid until the next call), listing its changed pixels for the next step; None
+        for any other image (the emulator's numpy / OpenCV path)."""
+        if self.photo is None or not self.photo.accepts(image):
+            return None
+        with _LAUNCH:
+            lam, self._listed = self.photo.run(image, self.lam_c, self.changed, self.values)
+        self._listed_for = lam
+        return lam
 
     def hold(self, em, lam: np.ndarray, t_end: float) -> None:
         """Hold the noise hazards and leak drift of photocurrent ``lam`` (flat float32) for the
