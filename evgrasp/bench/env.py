@@ -6,7 +6,9 @@ with the arm moving (random actions) and still (zero actions), against the bare 
 moving step (``mj_step`` x frame_skip, the event camera's RGB render and the depth camera's
 render at ``depth_size``, no shadows, as the env renders; nothing else), interleaved in blocks
 with the env's steps on the compiled and the numpy signal path, with the breakdown of a moving
-step (render, emulator, window, the rest); and sync vs async vector envs.
+step (render, emulator, window, the rest); and sync vs async vector envs. Each bare step is
+paired with one of the env's moving steps: it starts from the same physics state (the arm
+where the env's renders saw it) right after it; the ratio is that of the paired sums.
 """
 
 from __future__ import annotations
@@ -57,17 +59,32 @@ def _raw_steps_per_s(env, actions: np.ndarray) -> float:
     return len(actions) / (time.perf_counter() - t0)
 
 
-def _bare_steps_per_s(env, n: int) -> float:
-    """The bare loop of a moving events step: ``mj_step`` x frame_skip, the event camera's RGB
-    render and the depth camera's render at ``depth_size`` (no shadows), nothing else."""
+def _bare_step_s(env, start: tuple) -> float:
+    """Wall time [s] of one bare step of a moving events step from physics state ``start``:
+    ``mj_step`` x frame_skip, the event camera's RGB render and the depth camera's render at
+    ``depth_size`` (no shadows), nothing else. The env's state is restored after."""
     u = env.unwrapped
+    m, d = u.model, u.data
     r, (w, h) = u._renderer, u.config.depth_size
+    after = _state(d)
+    _restore(d, start)
     t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(u.model, u.data, nstep=u._n_sub)
-        r.radiance(u.data, as_uint8=True)
-        r.true_depth(u.data, size=(h, w))
-    return n / (time.perf_counter() - t0)
+    mujoco.mj_step(m, d, nstep=u._n_sub)
+    r.radiance(d, as_uint8=True)
+    r.true_depth(d, size=(h, w))
+    dt = time.perf_counter() - t0
+    _restore(d, after)
+    mujoco.mj_forward(m, d)
+    return dt
+
+
+def _state(d: mujoco.MjData) -> tuple:
+    """(time, qpos, qvel, act, ctrl) of ``d``, copied."""
+    return d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy()
+
+
+def _restore(d: mujoco.MjData, state: tuple) -> None:
+    d.time, d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = state
 
 
 class _StepTimer:
@@ -78,6 +95,7 @@ class _StepTimer:
     def __init__(self, env) -> None:
         u = env.unwrapped
         self.total = dict.fromkeys(self.PARTS, 0.0)
+        self.active = True
         self._wrap(u._renderer, "radiance", "render")
         self._wrap(u, "_render_depth", "render")
         self._wrap(u.emulator, "step_pixels", "emulator")
@@ -88,6 +106,8 @@ class _StepTimer:
         fn = getattr(obj, name)
 
         def timed(*args, **kwargs):
+            if not self.active:  # a bare step's renders are not the env's
+                return fn(*args, **kwargs)
             t0 = time.perf_counter()
             try:
                 return fn(*args, **kwargs)
@@ -101,10 +121,12 @@ class _StepTimer:
 
 
 def _moving_events(env, n: int, blocks: int) -> dict:
-    """Moving steps/s on the compiled and the numpy signal path and the bare loop, in
-    ``blocks`` interleaved blocks of ``n`` steps (the machine is shared: each block of one
-    kind sits next to one of the others); best block of each, and the fast path's breakdown
-    in [ms] per step."""
+    """Moving steps/s on the compiled and the numpy signal path and of the bare loop, in
+    ``blocks`` interleaved blocks of ``n`` steps; the bare loop is paired with the compiled
+    path: after each of its env steps, one bare step from the same physics state (the same
+    arm pose: a render's cost depends on it by up to 2x here; and the same moment of this
+    shared machine, whose speed drifts by 2x within minutes). Best block of each, the ratio
+    of the paired sums over all blocks, and the compiled path's breakdown in [ms] per step."""
     u = env.unwrapped
     em = u.emulator
     fast = em._fast
@@ -112,26 +134,33 @@ def _moving_events(env, n: int, blocks: int) -> dict:
     timer = _StepTimer(env)
     runs: dict[str, list[float]] = {"fast": [], "numpy": [], "bare": []}
     parts: list[dict] = []
+    paired = [0.0, 0.0]  # compiled env steps, bare steps: wall [s]
     env.reset(seed=0)
     env.step(acts[-1])  # compiles / warms the caches
     for b in range(blocks):
         block = acts[b * n : (b + 1) * n]
-        for kind in ("fast", "numpy", "bare"):
-            if kind == "bare":
-                runs[kind].append(_bare_steps_per_s(env, n))
-                continue
+        for kind in ("fast", "numpy"):
             if kind == "numpy" and fast is None:
                 continue
             em._fast = fast if kind == "fast" else None
             timer.reset()
-            t0 = time.perf_counter()
+            wall = bare = 0.0
             for a in block:
+                start = _state(u.data)
+                t0 = time.perf_counter()
                 _, _, term, trunc, _ = env.step(a)
                 if term or trunc:
                     env.reset()
-            wall = time.perf_counter() - t0
+                wall += time.perf_counter() - t0
+                if kind == "fast":
+                    timer.active = False
+                    bare += _bare_step_s(env, start)
+                    timer.active = True
             runs[kind].append(n / wall)
             if kind == "fast":
+                runs["bare"].append(n / bare)
+                paired[0] += wall
+                paired[1] += bare
                 ms = {k: v / n * 1e3 for k, v in timer.total.items()}
                 ms["rest"] = wall / n * 1e3 - sum(ms.values())
                 parts.append(ms)
@@ -139,6 +168,7 @@ def _moving_events(env, n: int, blocks: int) -> dict:
     best = max(range(blocks), key=lambda i: runs["fast"][i])
     out = {k: max(v) for k, v in runs.items() if v}
     out["runs"] = runs
+    out["paired_ratio"] = paired[1] / paired[0]
     out["breakdown_ms"] = parts[best]
     out["compiled"] = fast is not None
     return out
@@ -201,7 +231,7 @@ def bench_env(args: argparse.Namespace) -> dict:
         m = _moving_events(env, args.event_steps, args.repeat)
         out[f"{key}_moving_steps_per_s"] = m["fast"]
         out[f"{key}_bare_loop_steps_per_s"] = m["bare"]
-        out[f"{key}_moving_vs_bare"] = m["fast"] / m["bare"]
+        out[f"{key}_moving_vs_bare"] = m["paired_ratio"]
         if "numpy" in m:
             out[f"{key}_moving_numpy_steps_per_s"] = m["numpy"]
             out[f"{key}_compiled_speedup"] = m["fast"] / m["numpy"]
@@ -213,7 +243,7 @@ def bench_env(args: argparse.Namespace) -> dict:
         out[f"{key}_still_steps_per_s"] = _steps_per_s(env, still)
         env.close()
         bd = ", ".join(f"{k} {v:.1f}" for k, v in m["breakdown_ms"].items())
-        log(f"bench: {key}: moving {m['fast']:.1f} steps/s = {m['fast'] / m['bare']:.2f}x the "
+        log(f"bench: {key}: moving {m['fast']:.1f} steps/s = {m['paired_ratio']:.2f}x the "
             f"bare loop ({m['bare']:.1f}); numpy path {m.get('numpy', float('nan')):.1f}; "
             f"ms/step: {bd}; still {out[f'{key}_still_steps_per_s']:.1f}")  # fmt: skip
     sync = _vector_steps_per_s("sync", 2, n // 4)

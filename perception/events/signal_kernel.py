@@ -6,13 +6,15 @@ float64 operations in the same order) in fused loops, and keeps the per-pixel te
 depend only on the photocurrent (log level, noise hazards, leak drift, photoreceptor step) for
 the pixels whose input did not change since the last frame, so that only changed pixels pay
 for the transcendental functions. The random draws (fresh noise budgets of the pixels that
-fired) stay in numpy, in the same order, so the same seed gives the same events, but for two
+fired) stay in numpy, in the same order, so the same seed gives the same events, but for
 differences of rounding:
 
-* the libraries' ``log`` / ``pow`` rounding (last bit of a float32);
+* the libraries' ``pow`` rounding (last bit of a float32);
 * the drift suppression's two ``expm1`` (:func:`.pixel.drift_suppression`, float64 there, 30 ns
   each with libm here, the largest cost of a moving step) come from a vectorised float32
-  ``exp`` (:func:`_exp32`), within 3e-6 of the float64 value.
+  ``exp`` (:func:`_exp32`), their ratio in float32, within 3.3e-6 of the float64 value;
+* the bright-light factor of the noise (:func:`bright_noise_factor`, numpy's ``exp``) comes
+  from :func:`_exp32` too (within 3e-7).
 
 Either moves an event across a microsecond boundary or a threshold now and then (tests
 compare the two paths: >= 99.5 % of the events identical, the statistics within 0.5 %).
@@ -21,8 +23,9 @@ The kernels run on numba's threads (``numba.set_num_threads``; :func:`kernel_thr
 splits the pixels into one contiguous slice per thread and joins the slices' lists in order,
 so the thread count does not change the events (tested bit for bit).
 
-Per step: :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy takes
-their log; :func:`_rates_kernel` computes their hazards and leak drift into the caches;
+Per step: the photocurrent of an 8-bit render comes from :mod:`.photocurrent_kernel` (the
+numpy path's bits); :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy
+takes their log (the same bits); :func:`_rates_kernel` computes their hazards and leak drift into the caches;
 :func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise budgets, leak drift)
 and lists the pixels that can fire (threshold pending or reached, or a noise budget spent);
 :func:`_events_kernel` runs over those only: threshold crossings with the refractory period,
@@ -46,7 +49,8 @@ from evgrasp.perception.events.pixel import PixelParams
 def bright_noise_factor(log_lam: np.ndarray, p: PixelParams) -> np.ndarray:
     """``(lam_n / lam)^(beta - 1)``, the bright-light factor of the log diffusion
     (:func:`.pixel.log_diffusion`), as ``exp((beta - 1) (log lam_n - log lam))`` from the log
-    photocurrent (float32; numpy's SIMD exp: both signal paths call this)."""
+    photocurrent (float32; numpy's SIMD exp: the numpy signal path's; the compiled one takes
+    :func:`_exp32` of the same argument)."""
     f32 = np.float32
     return np.exp(f32(p.noise_exponent - 1.0) * (f32(math.log(p.noise_corner)) - log_lam))
 
