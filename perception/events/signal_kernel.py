@@ -25,11 +25,11 @@ so the thread count does not change the events (tested bit for bit).
 
 Per step: the photocurrent of an 8-bit render comes from :mod:`.photocurrent_kernel` (the
 numpy path's bits); :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy
-takes their log (the same bits); :func:`_rates_kernel` computes their hazards and leak drift into the caches;
-:func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise budgets, leak drift)
-and lists the pixels that can fire (threshold pending or reached, or a noise budget spent);
-:func:`_events_kernel` runs over those only: threshold crossings with the refractory period,
-the noise events, and writes the events.
+takes their log (the same bits); :func:`_rates_kernel` computes their hazards and leak drift
+into the caches; :func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise
+budgets, leak drift) and lists the pixels that can fire (threshold pending or reached, or a
+noise budget spent); :func:`_events_kernel` runs over those only: threshold crossings with
+the refractory period, the noise events, and writes the events.
 """
 
 from __future__ import annotations
