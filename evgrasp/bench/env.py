@@ -6,7 +6,8 @@ with the arm moving (random actions) and still (zero actions), against the bare 
 moving step (``mj_step`` x frame_skip, the event camera's RGB render and the depth camera's
 render at ``depth_size``, no shadows, as the env renders; nothing else), interleaved in blocks
 with the env's steps on the compiled and the numpy signal path, with the breakdown of a moving
-step (render, emulator, window, the rest); and sync vs async vector envs. Each bare step is
+step (render, emulator, window, the rest); sync vs async vector envs; and what two threads
+deliver over one on compute-bound work (the ceiling of a two-worker speedup). Each bare step is
 paired with one of the env's moving steps: it starts from the same physics state (the arm
 where the env's renders saw it) right after it; the ratio is that of the paired sums.
 """
@@ -194,10 +195,51 @@ def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "sta
         envs.close()
 
 
+def _sqrt_sums(n, parts):  # pragma: no cover - compiled
+    out = np.zeros(parts)
+    for j in _prange(parts):
+        s = 0.0
+        for i in range(n):
+            s += np.sqrt(i + 0.5 * j)
+        out[j] = s
+    return out
+
+
+def _machine_parallelism(total: int = 40_000_000, repeat: int = 3) -> float | None:
+    """Throughput of two threads over one on the same compute-bound work (no memory traffic):
+    what the machine's cores deliver together, the ceiling of any two-worker speedup here.
+    Best of ``repeat`` pairs; None without numba."""
+    from evgrasp.perception.events import accel
+
+    if not accel.available():
+        return None
+    import numba
+
+    global _prange
+    _prange = numba.prange
+    kernel = numba.njit(parallel=True)(_sqrt_sums)
+    kernel(10, 2)
+    best = 0.0
+    for _ in range(repeat):
+        wall = []
+        for parts in (1, 2):
+            t0 = time.perf_counter()
+            kernel(total // parts, parts)
+            wall.append(time.perf_counter() - t0)
+        best = max(best, wall[0] / wall[1])
+    return best
+
+
+_prange = range
+
+
 def bench_env(args: argparse.Namespace) -> dict:
     import evgrasp.envs  # noqa: F401  (registration)
 
     out: dict = {}
+    out["machine_two_thread_speedup"] = _machine_parallelism()
+    log(f"bench: two threads do {out['machine_two_thread_speedup'] or float('nan'):.2f}x the "
+        "compute-bound work of one here")  # fmt: skip
     n = args.steps
     acts = _actions(n)
     env = gym.make(ENV_ID, obs_mode="state")
