@@ -190,6 +190,35 @@ def test_signal_path_moving_edge_interpolates_timestamps() -> None:
     assert np.all(np.diff(ev["t"]) >= 0)
 
 
+@pytest.mark.parametrize("fast", [False, True])
+def test_step_from_photocurrent_gives_the_events_of_step(fast) -> None:
+    """A video hands the emulator the photocurrent it already has: the same events as
+    ``step`` with the image, for the same seed; a clear error before ``reset`` or for a
+    photocurrent of another size."""
+    if fast:
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(2)
+    frames = [rng.uniform(0.05, 0.9, (32, 64)).astype(np.float32) for _ in range(4)]
+    runs = []
+    for by_photocurrent in (False, True):
+        em = EventEmulator(SMALL.with_(scene_lux=300.0), seed=1, fast=fast)
+        if by_photocurrent:
+            with pytest.raises(EventError, match="reset"):
+                em.step_photocurrent(em.photocurrent(frames[0]), 0.01)
+        em.reset(frames[0])
+        out = []
+        for k, f in enumerate(frames[1:], 1):
+            t = 0.01 * k
+            out.append(em.step_photocurrent(em.photocurrent(f), t) if by_photocurrent
+                       else em.step(f, t))  # fmt: skip
+        runs.append(np.concatenate(out))
+        if by_photocurrent:
+            with pytest.raises(EventError, match="pixels"):
+                em.step_photocurrent(np.ones(10, np.float32), 1.0)
+    assert len(runs[0]) > 100
+    assert np.array_equal(runs[0], runs[1])
+
+
 def test_static_sensitivity_units() -> None:
     counts = np.zeros((2, 4, 4), np.int32)
     counts[0, :2] = 10

@@ -370,6 +370,19 @@ class EventEmulator:
         out = self._step(image, t_end)
         return np.zeros(0, dtype=EVENT_DTYPE) if out is None else self._to_events(*out)
 
+    def step_photocurrent(self, lam: np.ndarray, t_end: float) -> np.ndarray:
+        """As :meth:`step`, from the photocurrent the scene reaches (in [e-/s], as
+        :meth:`photocurrent` returns it; (H, W) or flat) for a caller that has it already (a
+        video's frames). The emulator must have started (:meth:`reset`)."""
+        if not math.isfinite(t_end) or t_end <= self.t:
+            raise EventError(f"t_end={t_end} must be after the present time {self.t}")
+        if self._level is None:
+            raise EventError("step_photocurrent needs a started emulator: call reset first")
+        flat = np.ascontiguousarray(lam, dtype=np.float32).ravel()
+        if flat.size != self._diff.size:
+            raise EventError(f"photocurrent has {flat.size} pixels, the sensor {self._diff.size}")
+        return self._to_events(*self._signal_raw(flat, t_end))
+
     def step_pixels(self, image: np.ndarray, t_end: float) -> np.ndarray:
         """As :meth:`step`, but each event only as its flat channel-pixel index ``c * H * W +
         y * W + x`` (``c`` = 0 ON, 1 OFF), in no particular order: what per-pixel counts need

@@ -374,7 +374,8 @@ def emulate_frames(
         raise EventError("the video has no frames")
     stats.frames = 1
     emulator.reset(first, 0.0)
-    prev, prev_log = first, np.log(emulator.photocurrent(first).ravel())
+    prev_lam = emulator.photocurrent(first).ravel()
+    prev, prev_log = first, np.log(prev_lam)
     t_prev = 0.0
     still_until = float(static_s)  # the first frame holds until here
 
@@ -405,12 +406,13 @@ def emulate_frames(
             if n > 1:
                 held.hold(lam, t_prev + (t_frame - t_prev) / n)
             for j in range(1, n + 1):
-                w = j / n
-                image = frame if j == n else (1.0 - w) * prev + w * frame
-                t = t_frame if j == n else t_prev + (t_frame - t_prev) * w
-                yield _after(emulator.step(image.astype(np.float32, copy=False), t), order)
+                # The photocurrent is affine in the radiance: the sub-step's, interpolated.
+                w = np.float32(j / n)
+                sub = lam if j == n else (np.float32(1.0) - w) * prev_lam + w * lam
+                t = t_frame if j == n else t_prev + (t_frame - t_prev) * (j / n)
+                yield _after(emulator.step_photocurrent(sub, t), order)
                 if on_time:
                     on_time(emulator.t)
-        prev, prev_log, still_until = frame, cur_log, t_frame
+        prev, prev_lam, prev_log, still_until = frame, lam, cur_log, t_frame
     yield from flush_still(prev)
     stats.duration_s = emulator.t
