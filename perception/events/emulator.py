@@ -186,9 +186,16 @@ class EventEmulator:
         sensor size takes the compiled path where the emulator has one
         (:mod:`.photocurrent_kernel`: the same bits).
         """
-        lam = None if self._fast is None else self._fast.photocurrent(image)
-        if lam is not None:
-            return lam.reshape(self.shape).copy()
+        lam = self._compiled_photocurrent(image)
+        return self._photocurrent(image) if lam is None else lam.reshape(self.shape).copy()
+
+    def _compiled_photocurrent(self, image: np.ndarray) -> np.ndarray | None:
+        """The compiled photocurrent of an 8-bit render (flat, a reused buffer: valid until
+        the next call), or None where it does not apply."""
+        return None if self._fast is None else self._fast.photocurrent(image)
+
+    def _photocurrent(self, image: np.ndarray) -> np.ndarray:
+        """:meth:`photocurrent` in numpy / OpenCV passes (the definition). Shape (H, W)."""
         img = check_image(image, keep_uint8=True)
         h, w = self.shape
         s = img.shape[0] // h
@@ -409,8 +416,8 @@ class EventEmulator:
         if self._level is None:
             self.reset(image, t_end)
             return None
-        lam = None if self._fast is None else self._fast.photocurrent(image)
-        return self.photocurrent(image).ravel() if lam is None else lam
+        lam = self._compiled_photocurrent(image)
+        return self._photocurrent(image).ravel() if lam is None else lam
 
     def _signal(self, lam: np.ndarray, t_end: float) -> np.ndarray:
         """Signal path from ``self.t`` to ``t_end`` toward photocurrent ``lam`` (flat): the
