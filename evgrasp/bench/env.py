@@ -195,16 +195,6 @@ def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "sta
         envs.close()
 
 
-def _sqrt_sums(n, parts):  # pragma: no cover - compiled
-    out = np.zeros(parts)
-    for j in _prange(parts):
-        s = 0.0
-        for i in range(n):
-            s += np.sqrt(i + 0.5 * j)
-        out[j] = s
-    return out
-
-
 def _machine_parallelism(total: int = 40_000_000, repeat: int = 3) -> float | None:
     """Throughput of two threads over one on the same compute-bound work (no memory traffic):
     what the machine's cores deliver together, the ceiling of any two-worker speedup here.
@@ -215,22 +205,26 @@ def _machine_parallelism(total: int = 40_000_000, repeat: int = 3) -> float | No
         return None
     import numba
 
-    global _prange
-    _prange = numba.prange
-    kernel = numba.njit(parallel=True)(_sqrt_sums)
-    kernel(10, 2)
+    @numba.njit(parallel=True)
+    def sqrt_sums(n, parts):  # pragma: no cover - compiled
+        out = np.zeros(parts)
+        for j in numba.prange(parts):
+            s = 0.0
+            for i in range(n):
+                s += np.sqrt(i + 0.5 * j)
+            out[j] = s
+        return out
+
+    sqrt_sums(10, 2)
     best = 0.0
     for _ in range(repeat):
         wall = []
         for parts in (1, 2):
             t0 = time.perf_counter()
-            kernel(total // parts, parts)
+            sqrt_sums(total // parts, parts)
             wall.append(time.perf_counter() - t0)
         best = max(best, wall[0] / wall[1])
     return best
-
-
-_prange = range
 
 
 def bench_env(args: argparse.Namespace) -> dict:

@@ -4,12 +4,10 @@
 numpy / OpenCV passes: uint8 to float, the weighted channel sum (``cv2.transform``), the dark
 current, the lens distortion (``cv2.remap``, bilinear, border replicated). For the env's
 moving steps (one 8-bit render at the sensor size per step) :class:`FastPhotocurrent` does
-the same in two compiled passes, a table per channel (``k w_c v / 255``, the same float32
-products) summed with the dark current, then the bilinear resampling at the distortion map,
-and lists the pixels whose photocurrent changed since the last step (what
-:class:`.signal_kernel.FastSignal` recomputes). The resampling uses exact float32 bilinear
-weights, where OpenCV's differ in the last bits (within 2e-5 relative on a noise image, tested);
-both signal paths see a render's photocurrent within that.
+the same in two compiled passes: a table per channel (:func:`.radiometry.channel_tables`,
+summed in :func:`.radiometry.electron_rate_u8`'s order with the dark current), then the
+bilinear resampling at the distortion map in OpenCV's order with fused multiply-adds. Both
+give the numpy / OpenCV path's bits (tested), so both signal paths see the same photocurrent.
 """
 
 from __future__ import annotations
@@ -50,13 +48,10 @@ prange = range  # numba.prange inside the compiled kernels
 def _kernels() -> dict:
     import numba
 
-    from evgrasp.perception.events import signal_kernel
-
     par = numba.njit(cache=True, nogil=True, parallel=True)
     globals().update(prange=numba.prange)
-    changed = signal_kernel._kernels()["changed"]
     fused = numba.njit(cache=True, nogil=True, parallel=True, fastmath={"contract"})
-    return {"linear": par(_linear_kernel), "remap": fused(_remap_kernel), "changed": changed}
+    return {"linear": par(_linear_kernel), "remap": fused(_remap_kernel)}
 
 
 class FastPhotocurrent:
@@ -99,15 +94,13 @@ class FastPhotocurrent:
             and image.shape == (*self.shape, 3)
         )
 
-    def run(self, image: np.ndarray, lam_c: np.ndarray, changed: np.ndarray,
-            values: np.ndarray) -> tuple[np.ndarray, int]:  # fmt: skip
-        """(photocurrent of ``image``, flat (H W,) float32 in [e-/s], a reused buffer; the
-        number of pixels listed, ascending, in ``changed`` / ``values`` whose photocurrent
-        differs from ``lam_c``)."""
+    def run(self, image: np.ndarray) -> np.ndarray:
+        """Photocurrent of ``image`` in [e-/s], flat (H W,) float32: a reused buffer, valid
+        until the next call."""
         k = _kernels()
         if self.maps is None:
             k["linear"](image, self.lut, self.dark, self._lam)
         else:
             k["linear"](image, self.lut, self.dark, self._src)
             k["remap"](self._src, *self.maps, self._lam)
-        return self._lam, int(k["changed"](self._lam, lam_c, changed, values))
+        return self._lam

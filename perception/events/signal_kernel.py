@@ -522,10 +522,7 @@ class FastSignal:
         # x_on, x_band, exp(x_on), exp(x_band), exponent bits of the rates kernel.
         self._scratch = (*(np.zeros(n, f32) for _ in range(4)), np.zeros(n, np.int32))
         self.values, self.logs = np.zeros(n, f32), np.zeros(n, f32)
-        # The compiled photocurrent of renders (set by the emulator), and the changed pixels
-        # it listed for the photocurrent array it returned.
-        self.photo = None
-        self._listed, self._listed_for = 0, None
+        self.photo = None  # the compiled photocurrent of renders (set by the emulator)
         self._grow(1 << 16)
         closed = p.bandwidth_order == 1.0 and p.noise_exponent == 1.0
         fn_scale = (2 * np.pi * p.noise_bandwidth_max) ** 2 if closed else p.noise_bandwidth_max
@@ -556,10 +553,7 @@ class FastSignal:
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
             self.mult = mult
-        m = self._listed if lam is self._listed_for else None
-        self._listed_for = None
-        if m is None:
-            m = k["changed"](lam, self.lam_c, self.changed, self.values)
+        m = k["changed"](lam, self.lam_c, self.changed, self.values)
         # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
         k["rates"](
@@ -570,14 +564,12 @@ class FastSignal:
 
     def photocurrent(self, image: np.ndarray) -> np.ndarray | None:
         """The photocurrent of an 8-bit render at the sensor size (flat float32, a reused
-        buffer: valid until the next call), listing its changed pixels for the next step; None
-        for any other image (the emulator's numpy / OpenCV path)."""
+        buffer: valid until the next call); None for any other image (the emulator's numpy /
+        OpenCV path)."""
         if self.photo is None or not self.photo.accepts(image):
             return None
         with _LAUNCH:
-            lam, self._listed = self.photo.run(image, self.lam_c, self.changed, self.values)
-        self._listed_for = lam
-        return lam
+            return self.photo.run(image)
 
     def hold(self, em, lam: np.ndarray, t_end: float) -> None:
         """Hold the noise hazards and leak drift of photocurrent ``lam`` (flat float32) for the
