@@ -257,6 +257,29 @@ def test_compiled_and_numpy_evt2_decoders_agree(rng) -> None:
     _both_paths_raise(evt2.Evt2Decoder, bad, "unknown event type 0x3 at word 123")
 
 
+def test_compiled_and_numpy_evt2_encoders_agree(rng, monkeypatch) -> None:
+    """The compiled EVT2 encoder writes the numpy encoder's words: dense and sparse times, a
+    gap longer than the largest TIME_HIGH step, chunks continued from ``prev_high``; both
+    refuse unsorted events."""
+    from evgrasp.perception.events import accel, evt2
+
+    if not accel.available():
+        pytest.skip("numba not installed (optional 'fast' extra)")
+    dense = synthetic(20_000, rng, t_max=30_000)
+    sparse = synthetic(3_000, rng, t_max=(1 << 34) - 10)
+    cases = [(dense, None), (sparse, None), (sparse[1000:], int(sparse["t"][999]) >> 6),
+             (dense[:1], 0), (dense[:0], None)]  # fmt: skip
+    fast = [evt2.encode(ev, prev) for ev, prev in cases]
+    unsorted = dense[::-1].copy()
+    with pytest.raises(EventError, match="sorted"):
+        evt2.encode(unsorted)
+    monkeypatch.setenv("EVGRASP_NO_NUMBA", "1")
+    for (ev, prev), words in zip(cases, fast, strict=True):
+        assert np.array_equal(words, evt2.encode(ev, prev))
+    with pytest.raises(EventError, match="sorted"):
+        evt2.encode(unsorted)
+
+
 def _both_paths_raise(decoder_type, words: np.ndarray, match: str) -> None:
     """The compiled and the numpy path of a decoder refuse ``words`` with the same error."""
     for compiled in (True, False):

@@ -133,16 +133,22 @@ def test_parallel_kernels_give_the_serial_kernels_events() -> None:
 
 
 def test_counting_sort_orders_events_as_numpys_stable_argsort() -> None:
-    """The compiled path's time sort: the order of ``argsort(kind="stable")``, ties included
-    (many events share a microsecond), and the fallback for a long sparse span."""
-    from evgrasp.perception.events.signal_kernel import time_order
+    """The compiled path's time sort: the records in the order of ``argsort(kind="stable")``,
+    ties included (many events share a microsecond), x / y from the flat index, and the
+    fallback for a long sparse span."""
+    from evgrasp.perception.events.signal_kernel import sorted_events
+    from evgrasp.perception.events.types import EVENT_DTYPE
 
     rng = np.random.default_rng(3)
     for t in (rng.uniform(0.10, 0.12, 50_000), rng.uniform(0.0, 100.0, 300), np.zeros(0)):
-        t_us, order = time_order(t)
+        idx = rng.integers(0, 640 * 480, t.size)
+        on = rng.integers(0, 2, t.size).astype(bool)
+        ev = sorted_events(t, idx, on, 640, EVENT_DTYPE)
         want = np.floor(t * 1e6).astype(np.int64)
-        assert np.array_equal(t_us, want)
-        assert np.array_equal(order, np.argsort(want, kind="stable"))
+        order = np.argsort(want, kind="stable")
+        assert np.array_equal(ev["t"], want[order])
+        assert np.array_equal(ev["y"].astype(np.int64) * 640 + ev["x"], idx[order])
+        assert np.array_equal(ev["p"], on[order].astype(np.uint8))
 
 
 def test_emulators_in_several_threads_run_and_give_their_events() -> None:
@@ -187,3 +193,43 @@ def test_compiled_photocurrent_of_a_render_has_the_numpy_paths_bits(distortion) 
         assert np.array_equal(fast.photocurrent(img), want)
         linear = ref.photocurrent(img.astype(np.float32) / np.float32(255))
         assert np.allclose(want, linear, rtol=5e-6, atol=0)
+
+
+@pytest.mark.parametrize("name", ["evk1-vga", "prophesee-hd"])  # beta != 1; order 2
+def test_dense_and_listed_rates_kernels_give_the_same_bits(name) -> None:
+    """Most pixels changed (a video frame): the hazards, leak drift and photoreceptor steps
+    come from the vectorised all-pixel kernel; they equal the listed-pixel kernel's bit for
+    bit, dark pixels (the saturated suppression ratio, the ``expm1`` photoreceptor) included."""
+    from evgrasp.perception.events import signal_kernel as sk
+
+    preset = _preset(name, 160, 120)
+    rng = np.random.default_rng(7)
+    em = EventEmulator(preset, scene_lux=30.0, seed=0, fast=True)
+    em.reset(rng.random((120, 160)).astype(np.float32), 0.0)
+    fs = em._fast
+    lam = em.photocurrent(rng.random((120, 160)).astype(np.float32) ** 3).ravel()
+    lam[::11] = np.float32(1e-3)  # a few nearly dark pixels
+    consts = fs._consts(em, 0.02)
+    caches = (fs.lam_c, fs.log_c, fs.ron_c, fs.roff_c, fs.lth_c, fs.alpha_c)
+    out = []
+    for dense in (True, False):
+        fs.invalidate()
+        for c in caches[1:]:
+            c[:] = -1.0
+        if dense:
+            fs._cache(em, lam, consts, 1)  # every pixel changed: the dense kernel
+        else:
+            k = sk._kernels()
+            m = k["changed"](lam, fs.lam_c, fs.changed, fs.values)
+            k["alpha"](lam, fs.alpha_c, consts[3], consts[4], consts[2])
+            logs = np.log(fs.values[:m])
+            k["rates"](fs.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain,
+                       em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, *caches,
+                       consts, *fs._scratch, 1)  # fmt: skip
+        out.append([c.copy() for c in caches])
+        # Both branches of each special case were taken.
+        assert np.any(fs._scratch[1] > 30.0) and np.any(fs._scratch[1] < 30.0)
+    alpha = out[0][5]
+    assert np.any(alpha == 1.0) and np.any(alpha < 1.0)
+    for a, b in zip(*out, strict=True):
+        assert np.array_equal(a, b)

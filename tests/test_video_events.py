@@ -98,7 +98,7 @@ def test_substeps_bound_every_pixel(rule) -> None:
     a = rng.normal(0, 1, 500)
     b = a + rng.normal(0, 1.5, 500)
     limits = ratio_limits(theta, 0.5, rule)
-    n = substep_count(a, b, limits)
+    n = substep_count(np.exp(a), np.exp(b), limits)
     worst = 1 + np.expm1(np.abs(b - a)) / n  # the darker end's sub-step ratio
     measure = np.log(worst) if rule == "change" else _chord_deviation(worst)
     assert np.all(measure <= 0.5 * theta + 1e-9)
@@ -216,3 +216,22 @@ def test_open_video_reads_an_mp4(tmp_path) -> None:
     assert open_video(path, 50.0).fps == 50.0
     with pytest.raises(EventError, match="does not exist"):
         open_video(tmp_path / "missing.mp4")
+
+
+def test_frame_change_compiled_and_numpy_agree(monkeypatch) -> None:
+    """The frame-change pass (largest log change, sub-steps) gives the same numbers compiled
+    and in numpy, and the log change is the largest ``|log b - log a|``."""
+    pytest.importorskip("numba")
+    from evgrasp.perception.events.video import frame_change
+
+    rng = np.random.default_rng(4)
+    a = rng.uniform(1e3, 1e6, 20_000).astype(np.float32)
+    b = (a * np.exp(rng.normal(0, 0.3, a.size))).astype(np.float32)
+    limits = ratio_limits(rng.uniform(0.15, 0.3, a.size), 0.5, "deviation")
+    fast = frame_change(a, b, limits)
+    monkeypatch.setenv("EVGRASP_NO_NUMBA", "1")
+    slow = frame_change(a, b, limits)
+    assert fast == slow
+    want = np.max(np.abs(np.log(b.astype(np.float64)) - np.log(a.astype(np.float64))))
+    assert fast[0] == pytest.approx(want, rel=1e-12)
+    assert fast[1] == substep_count(a, b, limits) > 1

@@ -35,7 +35,8 @@ def _kernels() -> dict:
     import numba
 
     jit = numba.njit(cache=True, nogil=True)
-    return {"evt2": jit(_evt2_kernel), "evt3": jit(_evt3_kernel)}
+    return {"evt2": jit(_evt2_kernel), "evt3": jit(_evt3_kernel),
+            "evt2_encode": jit(_evt2_encode_kernel)}  # fmt: skip
 
 
 def _evt2_kernel(w, out, time_high, seen_high, max_step, stats):  # pragma: no cover - compiled
@@ -103,6 +104,53 @@ def decode_evt2(w: np.ndarray, time_high: int, seen_high: bool, max_step: int):
         w, out, np.int64(time_high), seen_high, np.int64(max_step), stats
     )
     return out[:n], int(th), bool(seen), stats
+
+
+def _evt2_encode_kernel(ev, start, forced, max_step, out):  # pragma: no cover - compiled
+    """EVT 2.0 words of sorted events ``ev`` as :func:`.evt2.encode` writes them (the same
+    TIME_HIGH words from :func:`.time_jumps.time_words`' rule): counts the words when
+    ``out`` is empty, else writes them. Returns the word count, or -1 for events out of
+    order or before 0."""
+    n = ev.size
+    before = start
+    k = 0
+    for i in range(n):
+        t = ev[i].t
+        if t < 0 or (i and t < ev[i - 1].t):
+            return -1
+        high = t >> 6
+        dh = high - before
+        nw = -(-dh // max_step) if dh > 0 else 0
+        if i == 0 and forced and nw < 1:
+            nw = 1
+        if out.size:
+            for j in range(nw):
+                v = high if j == nw - 1 else before + (j + 1) * (high - before) // nw
+                out[k + j] = (np.uint32(8) << np.uint32(28)) | np.uint32(v & 0x0FFFFFFF)
+            out[k + nw] = (
+                (np.uint32(ev[i].p & 1) << np.uint32(28))
+                | (np.uint32(t & 0x3F) << np.uint32(22))
+                | (np.uint32(ev[i].x & 0x7FF) << np.uint32(11))
+                | np.uint32(ev[i].y & 0x7FF)
+            )
+        k += nw + 1
+        before = high
+    return k
+
+
+def encode_evt2(events: np.ndarray, prev_high: int | None, max_step: int) -> np.ndarray | None:
+    """Compiled :func:`.evt2.encode`: the same uint32 words, or None for events out of
+    order or before 0 (the caller's error)."""
+    k = _kernels()["evt2_encode"]
+    ev = np.ascontiguousarray(events)
+    start = (int(ev["t"][0]) >> 6 if ev.size else 0) if prev_high is None else int(prev_high)
+    args = (ev, np.int64(start), prev_high is None, np.int64(max_step))
+    n = k(*args, np.zeros(0, np.uint32))
+    if n < 0:
+        return None
+    out = np.empty(n, np.uint32)
+    k(*args, out)
+    return out
 
 
 _EVT3_KNOWN = 0b1101_0101_1111_1101  # bit k set: type k is known (0,2,3,4,5,6,7,8,A,C,E,F)

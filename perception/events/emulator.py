@@ -570,12 +570,11 @@ class EventEmulator:
         """Events sorted by time (stable: same-microsecond events in the signal path's order;
         the compiled path sorts by counting, in the same order)."""
         if self._fast is not None:
-            from evgrasp.perception.events.signal_kernel import time_order
+            from evgrasp.perception.events.signal_kernel import sorted_events
 
-            t_us, order = time_order(t)
-        else:
-            t_us = np.floor(t * 1e6).astype(np.int64)
-            order = np.argsort(t_us, kind="stable")
+            return sorted_events(t, index, on, self.shape[1], EVENT_DTYPE)
+        t_us = np.floor(t * 1e6).astype(np.int64)
+        order = np.argsort(t_us, kind="stable")
         ev = np.empty(len(t), dtype=EVENT_DTYPE)
         ev["t"] = t_us[order]
         ev["y"], ev["x"] = np.divmod(index[order], self.shape[1])

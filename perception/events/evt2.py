@@ -123,6 +123,11 @@ def encode(events: np.ndarray, prev_high: int | None = None) -> np.ndarray:
     ``prev_high`` is ``t >> 6`` of the last event already written (None at the file's
     start), so that a stream can be encoded in chunks.
     """
+    if accel.available() and events.dtype == EVENT_DTYPE:
+        out = accel.encode_evt2(events, prev_high, MAX_STEP_US >> 6)
+        if out is None:
+            raise EventError("EVT2 writer needs events sorted by t with t >= 0")
+        return out
     t = events["t"].astype(np.int64)
     if t.size and (t[0] < 0 or np.any(np.diff(t) < 0)):
         raise EventError("EVT2 writer needs events sorted by t with t >= 0")

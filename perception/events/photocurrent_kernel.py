@@ -48,9 +48,12 @@ prange = range  # numba.prange inside the compiled kernels
 def _kernels() -> dict:
     import numba
 
-    par = numba.njit(cache=True, nogil=True, parallel=True)
+    # error_model="numpy": IEEE division (no zero test per division, which blocks SIMD).
+    par = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
     globals().update(prange=numba.prange)
-    fused = numba.njit(cache=True, nogil=True, parallel=True, fastmath={"contract"})
+    fused = numba.njit(
+        cache=True, nogil=True, parallel=True, fastmath={"contract"}, error_model="numpy"
+    )
     return {"linear": par(_linear_kernel), "remap": fused(_remap_kernel)}
 
 

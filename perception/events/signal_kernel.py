@@ -26,7 +26,8 @@ so the thread count does not change the events (tested bit for bit).
 Per step: the photocurrent of an 8-bit render comes from :mod:`.photocurrent_kernel` (the
 numpy path's bits); :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy
 takes their log (the same bits); :func:`_rates_kernel` computes their hazards and leak drift
-into the caches; :func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise
+into the caches (:func:`_rates_dense_kernel`, the same bits in vectorised passes over every
+pixel, where most changed); :func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise
 budgets, leak drift) and lists the pixels that can fire (threshold pending or reached, or a
 noise budget spent); :func:`_events_kernel` runs over those only: threshold crossings with
 the refractory period, the noise events, and writes the events.
@@ -152,14 +153,146 @@ def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_ph
         roff_c[i] = roff_c[i] * min(ratio * band / th_on[i], f32(1.0))
 
 
+def _rates_dense_kernel(lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
+                        hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band,
+                        e_on, e_band, bits, parts):  # fmt: skip  # pragma: no cover - compiled
+    """:func:`_rates_kernel` for every pixel (most changed: a video's frame, a moving
+    render), the same operations in the same order, so the same bits, in ``parts``
+    contiguous slices of loops that each vectorise (no gather, no call in the loop); the
+    photoreceptor step (a libm ``expm1``) and the rare saturated suppression ratio in
+    scalar passes of their own."""
+    for j in prange(parts):
+        lo, hi = _bounds(lam.size, parts, j)
+        _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
+                    hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band,
+                    e_on, e_band, bits)  # fmt: skip
+
+
+def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
+                hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band, e_on,
+                e_band, bits):  # fmt: skip  # pragma: no cover - compiled
+    """Pixels ``lo:hi`` of :func:`_rates_dense_kernel`. Each loop touches few arrays: LLVM
+    vectorises a loop only when it can check that its arrays do not overlap, and gives up
+    beyond about eight (one loop over all of them measured 3x slower). ``roff_c`` holds the
+    diffusion ``D`` and ``e_on`` the bright-light factor, then the suppression, in between."""
+    f32 = np.float32
+    mult = consts[2]
+    fpr_max, lam_pr, corner, fn_scale = consts[3], consts[4], consts[5], consts[6]
+    k_ord, inv_k, beta_m1, corner_k = consts[7], consts[8], consts[9], consts[10]
+    photo, closed, log_corner = consts[11] != 0, consts[12] != 0, consts[13]
+    # Slices from 0 (see _exp32: a signed lo would stop vectorisation).
+    lam, logs, th_on, th_off, gain = (
+        lam[lo:hi],
+        logs[lo:hi],
+        th_on[lo:hi],
+        th_off[lo:hi],
+        gain[lo:hi],
+    )
+    leak_dark, leak_photo, c_on, c_off = (
+        leak_dark[lo:hi],
+        leak_photo[lo:hi],
+        c_on[lo:hi],
+        c_off[lo:hi],
+    )
+    hot, lam_c, log_c, ron_c, roff_c = (
+        hot[lo:hi],
+        lam_c[lo:hi],
+        log_c[lo:hi],
+        ron_c[lo:hi],
+        roff_c[lo:hi],
+    )
+    lth_c, alpha_c, x_on, x_band = lth_c[lo:hi], alpha_c[lo:hi], x_on[lo:hi], x_band[lo:hi]
+    e_on, e_band, bits = e_on[lo:hi], e_band[lo:hi], bits[lo:hi]
+    n = hi - lo
+    if closed:
+        for i in range(n):
+            x = lam[i]
+            d = x + corner
+            d = d * d
+            d = x / d
+            roff_c[i] = d * fn_scale
+    else:
+        if beta_m1 != 0.0:
+            for i in range(n):
+                x_on[i] = beta_m1 * (log_corner - logs[i])
+            _exp32(x_on, 0, n, e_on, bits)
+        else:
+            e_on[:] = f32(1.0)  # d * 1 is d
+        if k_ord == 1.0:
+            for i in range(n):
+                xm = max(lam[i], f32(1e-9))
+                w = f32(2.0 * np.pi) * (fn_scale * xm / (xm + corner))
+                roff_c[i] = w * w / xm * e_on[i]
+        else:
+            for i in range(n):
+                xm = max(lam[i], f32(1e-9))
+                fn = fn_scale * xm / _pow32(_pow32(xm, k_ord) + corner_k, inv_k)
+                w = f32(2.0 * np.pi) * fn
+                roff_c[i] = w * w / xm * e_on[i]
+    if photo:
+        for i in range(n):
+            lth_c[i] = (leak_dark[i] + leak_photo[i] * lam[i]) * th_on[i]
+    else:
+        for i in range(n):
+            lth_c[i] = leak_dark[i] * th_on[i]
+    for i in range(n):
+        a = lth_c[i] * f32(2.0)
+        a = a / (roff_c[i] * gain[i])
+        a = max(a, f32(1e-12))
+        x_on[i] = a * th_on[i]
+        x_band[i] = a * (th_on[i] + th_off[i])
+    for i in range(n):
+        d = roff_c[i]
+        ron_c[i] = d * c_on[i] + hot[i]
+        roff_c[i] = d * c_off[i]
+    for i in range(n):
+        lam_c[i] = lam[i]
+        log_c[i] = logs[i]
+    _alpha_span(lam, alpha_c, e_band, fpr_max, lam_pr, mult)
+    _exp32(x_on, 0, n, e_on, bits)
+    _exp32(x_band, 0, n, e_band, bits)
+    for i in range(n):
+        xo, xb = x_on[i], x_band[i]
+        # _expm1_of, as selects (a branch in the loop stops vectorisation).
+        po = xo * (f32(1.0) + xo * (f32(0.5) + xo * (f32(1.0 / 6.0) + xo * (
+            f32(1.0 / 24.0) + xo * f32(1.0 / 120.0)))))  # fmt: skip
+        pb = xb * (f32(1.0) + xb * (f32(0.5) + xb * (f32(1.0 / 6.0) + xb * (
+            f32(1.0 / 24.0) + xb * f32(1.0 / 120.0)))))  # fmt: skip
+        mo = e_on[i] - f32(1.0) if xo >= f32(0.1) else po
+        mb = e_band[i] - f32(1.0) if xb >= f32(0.1) else pb
+        e_on[i] = mo / mb
+    for i in range(n):
+        if x_band[i] > f32(30.0):  # expm1 ratio = exp(x_on - x_band) to float32 precision there
+            e_on[i] = f32(math.exp(min(np.float64(x_on[i]) - np.float64(x_band[i]), 0.0)))
+    for i in range(n):
+        roff_c[i] = roff_c[i] * min(e_on[i] * (th_on[i] + th_off[i]) / th_on[i], f32(1.0))
+
+
+def _alpha_span(lam, alpha, z, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
+    """:func:`_alpha` of every ``lam`` into ``alpha`` (``z``: scratch), vectorised but for
+    the pixels that need the ``expm1`` call (dim ones)."""
+    f32 = np.float32
+    for i in range(lam.size):
+        x = lam[i]
+        zi = fpr_max * x / (x + lam_pr) * mult
+        z[i] = zi
+        alpha[i] = f32(1.0) if zi < -20.0 else f32(0.0)
+    for i in range(lam.size):
+        if z[i] >= -20.0:
+            alpha[i] = -f32(math.expm1(z[i]))
+
+
 def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
     """``exp(x[lo:hi])`` into ``out`` (float32, within 3e-7 relative; x clipped to
     [-87, 30]): ``2^n exp(r)``, ``r = x - n ln 2`` (Cody-Waite), ``exp(r)`` by its degree-6
     Taylor polynomial, ``2^n`` built in the exponent bits. Branch-free, so LLVM vectorises
     it: ~5x faster than libm's scalar ``exp`` (and ~10x than ``expm1``) here."""
     f32 = np.float32
-    for k in range(lo, hi):
-        v = min(max(x[k], f32(-87.0)), f32(30.0))
+    # Loops over slices from 0: an index from a signed ``lo`` carries numba's negative-index
+    # wrap-around test, which stops vectorisation (measured 6x slower).
+    xs, o, b = x[lo:hi], out[lo:hi], bits[lo:hi]
+    for k in range(xs.size):
+        v = min(max(xs[k], f32(-87.0)), f32(30.0))
         n = np.floor(v * f32(1.4426950408889634) + f32(0.5))
         r = v - n * f32(0.693359375) + n * f32(2.12194440e-4)
         q = f32(1.0 / 720.0)
@@ -168,11 +301,11 @@ def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
         q = f32(1.0 / 6.0) + r * q
         q = f32(0.5) + r * q
         q = f32(1.0) + r * q
-        out[k] = f32(1.0) + r * q
-        bits[k] = (np.int32(n) + np.int32(127)) << np.int32(23)
-    scale = bits.view(np.float32)
-    for k in range(lo, hi):
-        out[k] = out[k] * scale[k]
+        o[k] = f32(1.0) + r * q
+        b[k] = (np.int32(n) + np.int32(127)) << np.int32(23)
+    scale = b.view(np.float32)
+    for k in range(xs.size):
+        o[k] = o[k] * scale[k]
 
 
 def _expm1_of(x, e):  # pragma: no cover - compiled
@@ -397,34 +530,48 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
     return n
 
 
-def _time_order_kernel(t, t_us, perm, counts, t_min):  # pragma: no cover - compiled
-    """Stable counting sort by microsecond: ``t_us = floor(t 1e6)`` and the permutation that
-    orders it (ties in input order, as numpy's stable ``argsort``). ``counts``: zeros, one
-    per microsecond from ``t_min`` [us], plus one."""
-    n = t.size
+def _sorted_events_kernel(t_us, index, on, width, t_min, counts, ev):  # pragma: no cover - compiled
+    """A stable counting sort by microsecond (ties in input order, as numpy's stable
+    ``argsort``; ``counts``: zeros, one per microsecond from ``t_min`` [us], plus one),
+    writing the event records in order (x, y from the flat index, row width ``width``)."""
+    n = t_us.size
     for k in range(n):
         counts[t_us[k] - t_min + 1] += 1
     for b in range(1, counts.size):
         counts[b] += counts[b - 1]
     for k in range(n):
         b = t_us[k] - t_min
-        perm[counts[b]] = k
+        j = counts[b]
         counts[b] += 1
+        i = index[k]
+        ev[j].t = t_us[k]
+        ev[j].y = i // width
+        ev[j].x = i - (i // width) * width
+        ev[j].p = on[k]
 
 
-def time_order(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(``floor(t * 1e6)`` int64, its stable sort order) for event times ``t`` [s] (N,): a
+def sorted_events(
+    t: np.ndarray, index: np.ndarray, on: np.ndarray, width: int, dtype: np.dtype
+) -> np.ndarray:
+    """Events (``dtype``: t [us], x, y, p) sorted by ``floor(t * 1e6)``, stably, from times
+    ``t`` [s], flat pixel indices and polarities (N,): one counting-sort pass writing the
+    records: a
     counting sort over the microseconds the events span (a step's events span its interval),
     numpy's stable ``argsort`` where the span is much longer than the events are many."""
     t_us = np.floor(t * 1e6).astype(np.int64)
+    ev = np.empty(t_us.size, dtype=dtype)
     if t_us.size == 0:
-        return t_us, np.zeros(0, np.int64)
+        return ev
     lo, hi = int(t_us.min()), int(t_us.max())
     if hi - lo > 4 * t_us.size + (1 << 16):
-        return t_us, np.argsort(t_us, kind="stable")
-    perm = np.empty(t_us.size, np.int64)
-    _kernels()["order"](t, t_us, perm, np.zeros(hi - lo + 2, np.int64), lo)
-    return t_us, perm
+        order = np.argsort(t_us, kind="stable")
+        ev["t"] = t_us[order]
+        ev["y"], ev["x"] = np.divmod(index[order], width)
+        ev["p"] = on[order]
+        return ev
+    counts = np.zeros(hi - lo + 2, np.int64)
+    _kernels()["sorted_events"](t_us, index, on, np.int64(width), lo, counts, ev)
+    return ev
 
 
 def _scatter_kernel(total, idx, lut, sign):  # pragma: no cover - compiled
@@ -454,17 +601,23 @@ prange = range  # numba.prange inside the compiled kernels
 def _kernels() -> dict:
     import numba
 
-    jit = numba.njit(cache=True, nogil=True)
+    # error_model="numpy": a float division by zero gives inf / nan as IEEE says instead of
+    # raising; without it every division carries a zero test and no loop is vectorised
+    # (measured 4x slower on the rates' divisions). Same bits for every non-zero divisor.
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
     # Threads: numba's pool (``numba.set_num_threads``; vector-env workers use one each).
-    par = numba.njit(cache=True, nogil=True, parallel=True)
+    par = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
     # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
     globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
                      _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
+                     _rates_span=jit(_rates_span), _alpha_span=jit(_alpha_span),
                      _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
+            "rates_dense": par(_rates_dense_kernel),
             "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
-            "events": par(_events_kernel), "order": jit(_time_order_kernel),
+            "events": par(_events_kernel),
+            "sorted_events": jit(_sorted_events_kernel),
             "scatter": jit(_scatter_kernel)}  # fmt: skip
 
 
@@ -550,11 +703,20 @@ class FastSignal:
         """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
         k = _kernels()
         mult = consts[2]
+        m = k["changed"](lam, self.lam_c, self.changed, self.values)
+        if 2 * m >= lam.size:  # most changed: every pixel, in vectorised passes
+            # numpy's (SIMD) log, as the numpy path takes it: the same bits.
+            logs = np.log(lam, out=self.logs)
+            k["rates_dense"](
+                lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
+                em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
+                self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
+            )  # fmt: skip
+            self.mult = mult
+            return
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
             self.mult = mult
-        m = k["changed"](lam, self.lam_c, self.changed, self.values)
-        # numpy's (SIMD) log, as the numpy path takes it: the same bits.
         logs = np.log(self.values[:m], out=self.logs[:m])
         k["rates"](
             self.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain,

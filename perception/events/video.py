@@ -27,6 +27,7 @@ still video costs what a still picture costs and has its statistics.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Callable, Iterator
@@ -267,14 +268,46 @@ def ratio_limits(theta_min: np.ndarray, fraction: float, rule: str = "change") -
     return lo[at] - 1.0
 
 
-def substep_count(log_a: np.ndarray, log_b: np.ndarray, limits: np.ndarray) -> int:
-    """Sub-steps between two frames' log photocurrents (flat (N,) arrays).
+def substep_count(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> int:
+    """Sub-steps between two frames' photocurrents (flat (N,) arrays, > 0).
 
     The sub-steps are equal in radiance, so the one at a pixel's darker end spans the largest
-    ratio, ``1 + (R - 1) / n`` with ``R = exp(|log_b - log_a|)``; ``n`` keeps it within
-    ``1 + limits`` (:func:`ratio_limits`) at every pixel."""
-    ratio = np.expm1(np.abs(log_b - log_a)) / limits
-    return max(1, math.ceil(float(np.max(ratio)) - 1e-9))
+    ratio, ``1 + (R - 1) / n`` with ``R = max(lam_b / lam_a, lam_a / lam_b)``; ``n`` keeps it
+    within ``1 + limits`` (:func:`ratio_limits`) at every pixel."""
+    return frame_change(lam_a, lam_b, limits)[1]
+
+
+def frame_change(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> tuple[float, int]:
+    """(largest log change ``max |log lam_b - log lam_a|``, :func:`substep_count`) of two
+    frames' photocurrents (flat (N,), > 0): one compiled pass where numba is installed, the
+    same float64 operations in numpy otherwise (the same result)."""
+    from evgrasp.perception.events import accel
+
+    if accel.available():
+        big, worst = _change_kernel()(lam_a, lam_b, limits)
+    else:
+        q = lam_b.astype(np.float64) / lam_a
+        r = np.maximum(q, lam_a / lam_b.astype(np.float64))
+        big = float(np.max(r))
+        worst = float(np.max((r - 1.0) / limits))
+    return math.log(big), max(1, math.ceil(worst - 1e-9))
+
+
+def _change_pass(lam_a, lam_b, limits):  # pragma: no cover - compiled
+    big, worst = 1.0, 0.0
+    for i in range(lam_a.size):
+        a, b = np.float64(lam_a[i]), np.float64(lam_b[i])
+        r = max(b / a, a / b)
+        big = max(big, r)
+        worst = max(worst, (r - 1.0) / limits[i])
+    return big, worst
+
+
+@functools.cache
+def _change_kernel():
+    import numba
+
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(_change_pass)
 
 
 def _after(ev: np.ndarray, order: list[int]) -> np.ndarray:
@@ -375,7 +408,7 @@ def emulate_frames(
     stats.frames = 1
     emulator.reset(first, 0.0)
     prev_lam = emulator.photocurrent(first).ravel()
-    prev, prev_log = first, np.log(prev_lam)
+    prev = first
     t_prev = 0.0
     still_until = float(static_s)  # the first frame holds until here
 
@@ -391,15 +424,13 @@ def emulate_frames(
         stats.frames += 1
         t_frame = static_s + k / fps
         lam = emulator.photocurrent(frame).ravel()
-        cur_log = np.log(lam)
-        change = float(np.max(np.abs(cur_log - prev_log)))
+        change, n = frame_change(prev_lam, lam, limits)
         if change <= STILL_LOG_CHANGE:
             stats.still_frames += 1
             still_until = t_frame
             continue
         yield from flush_still(prev)
         t_prev = emulator.t
-        n = substep_count(prev_log, cur_log, limits)
         stats.substeps += n
         stats.max_substeps = max(stats.max_substeps, n)
         with _HeldRates(emulator) as held:
@@ -413,6 +444,6 @@ def emulate_frames(
                 yield _after(emulator.step_photocurrent(sub, t), order)
                 if on_time:
                     on_time(emulator.t)
-        prev, prev_lam, prev_log, still_until = frame, lam, cur_log, t_frame
+        prev, prev_lam, still_until = frame, lam, t_frame
     yield from flush_still(prev)
     stats.duration_s = emulator.t
