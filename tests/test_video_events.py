@@ -235,3 +235,25 @@ def test_frame_change_compiled_and_numpy_agree(monkeypatch) -> None:
     want = np.max(np.abs(np.log(b.astype(np.float64)) - np.log(a.astype(np.float64))))
     assert fast[0] == pytest.approx(want, rel=1e-12)
     assert fast[1] == substep_count(a, b, limits) > 1
+
+
+@pytest.mark.parametrize("shape", [(48, 64), (48, 64, 3), (96, 128, 3), (96, 128)])
+@pytest.mark.parametrize("linear", [False, True])
+def test_8bit_frames_print_as_their_unit_values(shape, linear) -> None:
+    """8-bit frames go through the print table as stored; the reflectance equals that of the
+    same frames as float values in [0, 1] (gray, colour, gray stored as three channels, to be
+    resized or not), and a colour frame after a gray first frame is averaged as before."""
+    from pathlib import Path
+
+    from evgrasp.perception.events.video import _to_unit, _values
+
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, shape, dtype=np.uint8)
+    frames = [img]
+    if img.ndim == 3:
+        gray3 = np.repeat(img[..., :1], 3, axis=2)
+        frames = [gray3, img]  # the first decides gray; the second is colour
+    fast, ref = PrintFrames(64, 48, linear), PrintFrames(64, 48, linear)
+    for f in frames:
+        a, b = fast(_values(f, Path("x"))), ref(_to_unit(f, Path("x")))
+        assert a.dtype == np.float32 and np.array_equal(a, b)

@@ -82,7 +82,8 @@ class VideoSource:
         return max(self.n_frames - 1, 0) / self.fps
 
     def raw_frames(self) -> Iterator[np.ndarray]:
-        """Picture values in [0, 1], float32, (H, W) gray or (H, W, 3) RGB, in order.
+        """Picture values in order, (H, W) gray or (H, W, 3) RGB: uint8 as stored for 8-bit
+        frames (:class:`PrintFrames` decodes them by table), float32 in [0, 1] otherwise.
 
         Raises :class:`EventError` for a frame that cannot be read or has another size."""
         if self.files:
@@ -90,7 +91,7 @@ class VideoSource:
                 img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
                 if img is None:
                     raise EventError(f"frame {f} is not a readable image file")
-                yield self._checked(_to_unit(img, f), f"frame {f.name}")
+                yield self._checked(_values(img, f), f"frame {f.name}")
             return
         cap = cv2.VideoCapture(str(self.path))
         try:
@@ -99,7 +100,7 @@ class VideoSource:
                 ok, img = cap.read()
                 if not ok:
                     break
-                yield self._checked(_to_unit(img, self.path), f"frame {k} of {self.path}")
+                yield self._checked(_values(img, self.path), f"frame {k} of {self.path}")
                 k += 1
         finally:
             cap.release()
@@ -113,6 +114,17 @@ class VideoSource:
                 f"{self.width}x{self.height}: frames must have one size"
             )
         return img
+
+
+def _values(img: np.ndarray, where: Path) -> np.ndarray:
+    """uint8 BGR(A) or gray pixels -> uint8 RGB or gray (a view); others as :func:`_to_unit`."""
+    if img.dtype != np.uint8:
+        return _to_unit(img, where)
+    if img.ndim == 3:
+        img = img[..., :3][..., ::-1]
+        if img.shape[2] == 1:
+            img = img[..., 0]
+    return img
 
 
 def _to_unit(img: np.ndarray, where: Path) -> np.ndarray:
@@ -184,11 +196,13 @@ class PrintFrames:
         self.size = (width, height)
         self.linear = linear
         self._lut = print_reflectance(np.arange(256) / 255.0, linear=linear)
+        self._lut32 = self._lut.astype(np.float32)
         self._gray: bool | None = None
         self.resized = False
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
-        """Reflectance, float32, (H, W) or (H, W, 3) at the sensor size."""
+        """Reflectance, float32, (H, W) or (H, W, 3) at the sensor size, of picture values
+        (uint8, or floats in [0, 1]; (H, W) or (H, W, 3))."""
         from evgrasp.core.surface import print_reflectance
 
         if self._gray is None:
@@ -196,6 +210,22 @@ class PrintFrames:
                 np.allclose(values[..., 0], values[..., 1])
                 and np.allclose(values[..., 1], values[..., 2])
             )
+        if values.dtype == np.uint8:
+            # 8-bit values straight through the table (the same numbers as k / 255 below).
+            if values.ndim == 3 and self._gray:
+                if np.array_equal(values[..., 0], values[..., 1]) and np.array_equal(
+                    values[..., 1], values[..., 2]
+                ):
+                    values = values[..., 0]
+                else:
+                    values = values.astype(np.float32) * np.float32(1.0 / 255.0)
+            if values.dtype == np.uint8:
+                if not self._gray and values.ndim == 2:
+                    values = np.repeat(values[..., None], 3, axis=2)
+                if values.shape[:2] == (self.size[1], self.size[0]):
+                    # The float32 table (the same numbers) by OpenCV: ~5x numpy's indexing.
+                    return cv2.LUT(np.ascontiguousarray(values), self._lut32)
+                return self._sized(self._lut[values])  # float64 to resize, as below
         if values.ndim == 3 and self._gray:
             values = values.mean(axis=2)
         if not self._gray and values.ndim == 2:
@@ -207,6 +237,9 @@ class PrintFrames:
             rho = self._lut[q.astype(np.intp)]
         else:
             rho = print_reflectance(values, linear=self.linear)
+        return self._sized(rho)
+
+    def _sized(self, rho: np.ndarray) -> np.ndarray:
         if rho.shape[:2] != (self.size[1], self.size[0]):
             self.resized = True
             rho = cv2.resize(rho, self.size, interpolation=cv2.INTER_AREA)
