@@ -257,3 +257,37 @@ def test_8bit_frames_print_as_their_unit_values(shape, linear) -> None:
     for f in frames:
         a, b = fast(_values(f, Path("x"))), ref(_to_unit(f, Path("x")))
         assert a.dtype == np.float32 and np.array_equal(a, b)
+
+
+def test_prefetched_keeps_order_raises_in_place_and_stops() -> None:
+    """Frames decoded ahead on a thread: the same items in order; a bad frame's error comes
+    after the frames before it; a consumer that stops early stops the thread."""
+    import threading
+
+    from evgrasp.perception.events.video import prefetched
+
+    assert list(prefetched(iter(range(50)), depth=2)) == list(range(50))
+
+    def bad():
+        yield from range(3)
+        raise EventError("frame 3 is not a readable image file")
+
+    got = []
+    with pytest.raises(EventError, match="frame 3"):
+        for x in prefetched(bad()):
+            got.append(x)
+    assert got == [0, 1, 2]
+    pulled = []
+
+    def endless():
+        k = 0
+        while True:
+            pulled.append(k)
+            yield k
+            k += 1
+
+    it = prefetched(endless(), depth=2)
+    assert [next(it) for _ in range(5)] == list(range(5))
+    it.close()  # the consumer stops: the thread ends, having read at most depth + 2 ahead
+    assert not any(t.name == "evgrasp-prefetch" for t in threading.enumerate())
+    assert len(pulled) <= 5 + 2 + 2

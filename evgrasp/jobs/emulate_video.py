@@ -43,6 +43,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
         VideoStats,
         emulate_frames,
         open_video,
+        prefetched,
     )
 
     if args.duration is not None:
@@ -69,7 +70,8 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
 
     def chunks():
         with Progress(total_s, "emulate", unit="s", enabled=not args.quiet) as bar:
-            frames = (to_print(f) for f in src.raw_frames())
+            # Decoded a frame ahead on a thread (imread releases the GIL).
+            frames = prefetched(to_print(f) for f in src.raw_frames())
             for ev in emulate_frames(
                 em,
                 frames,

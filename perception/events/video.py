@@ -183,6 +183,52 @@ def open_video(path: str | Path, fps: float | None = None) -> VideoSource:
     return VideoSource(p, float(fps), max(n, 1), w, h)
 
 
+def prefetched(items: Iterator, depth: int = 2) -> Iterator:
+    """``items`` in order, produced ``depth`` ahead on a thread of their own (decoding a
+    video frame releases the GIL, so it overlaps the emulator's work; memory: ``depth``
+    items). An exception raised by ``items`` is raised here, at its place in the order; the
+    thread stops when the consumer does."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def put(x) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(x, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for x in items:
+                if not put((x, None)):
+                    return
+        except BaseException as e:  # handed to the consumer
+            put((done, e))
+            return
+        put((done, None))
+
+    th = threading.Thread(target=work, name="evgrasp-prefetch", daemon=True)
+    th.start()
+    try:
+        while True:
+            x, err = q.get()
+            if x is done:
+                if err is not None:
+                    raise err
+                return
+            yield x
+    finally:
+        stop.set()
+        th.join()
+
+
 class PrintFrames:
     """Picture values -> print reflectance at the sensor's size, as ``emulate IMAGE`` reads.
 
@@ -319,8 +365,8 @@ def frame_change(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> tu
     if accel.available():
         big, worst = _change_kernel()(lam_a, lam_b, limits)
     else:
-        q = lam_b.astype(np.float64) / lam_a
-        r = np.maximum(q, lam_a / lam_b.astype(np.float64))
+        a, b = lam_a.astype(np.float64), lam_b.astype(np.float64)
+        r = np.maximum(a, b) / np.minimum(a, b)
         big = float(np.max(r))
         worst = float(np.max((r - 1.0) / limits))
     return math.log(big), max(1, math.ceil(worst - 1e-9))
@@ -330,7 +376,7 @@ def _change_pass(lam_a, lam_b, limits):  # pragma: no cover - compiled
     big, worst = 1.0, 0.0
     for i in range(lam_a.size):
         a, b = np.float64(lam_a[i]), np.float64(lam_b[i])
-        r = max(b / a, a / b)
+        r = max(a, b) / min(a, b)
         big = max(big, r)
         worst = max(worst, (r - 1.0) / limits[i])
     return big, worst
@@ -340,7 +386,10 @@ def _change_pass(lam_a, lam_b, limits):  # pragma: no cover - compiled
 def _change_kernel():
     import numba
 
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(_change_pass)
+    # nnan / nsz let the max reductions vectorise (a max is exact in any order; the
+    # photocurrents and limits are positive numbers); the divisions stay IEEE.
+    opts = {"error_model": "numpy", "fastmath": {"nnan", "nsz"}}
+    return numba.njit(cache=True, nogil=True, **opts)(_change_pass)
 
 
 def _after(ev: np.ndarray, order: list[int]) -> np.ndarray:
