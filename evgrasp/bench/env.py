@@ -138,6 +138,8 @@ def _moving_events(env, n: int, blocks: int) -> dict:
     paired = [0.0, 0.0]  # compiled env steps, bare steps: wall [s]
     env.reset(seed=0)
     env.step(acts[-1])  # compiles / warms the caches
+    if fast is not None:
+        fast.warm(em)
     for b in range(blocks):
         block = acts[b * n : (b + 1) * n]
         for kind in ("fast", "numpy"):

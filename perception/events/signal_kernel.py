@@ -12,7 +12,10 @@ differences of rounding:
 * the libraries' ``pow`` rounding (last bit of a float32);
 * the drift suppression's two ``expm1`` (:func:`.pixel.drift_suppression`, float64 there, 30 ns
   each with libm here, the largest cost of a moving step) come from a vectorised float32
-  ``exp`` (:func:`_exp32`), their ratio in float32, within 3.3e-6 of the float64 value;
+  ``exp`` (:func:`_exp32`), their ratio in float32, within 3.3e-6 of the float64 value
+  (where it saturates, ``x_band > 30``, the ratio is ``exp(x_on - x_band)`` by :func:`_exp32`
+  of the float32 difference: within 5e-6, and ``e^-87`` for a ratio below it, on a hazard
+  below ``e^-17`` of the ON one);
 * the bright-light factor of the noise (:func:`bright_noise_factor`, numpy's ``exp``) comes
   from :func:`_exp32` too (within 3e-7).
 
@@ -147,7 +150,7 @@ def _rates_kernel(changed, m, lam, logs, th_on, th_off, gain, leak_dark, leak_ph
         band = th_on[i] + th_off[i]
         xo, xb = x_on[c], x_band[c]
         if xb > f32(30.0):  # expm1 ratio = exp(x_on - x_band) to float32 precision there
-            ratio = f32(math.exp(min(np.float64(xo) - np.float64(xb), 0.0)))
+            ratio = _exp32_one(min(xo - xb, f32(0.0)))
         else:
             ratio = _expm1_of(xo, e_on[c]) / _expm1_of(xb, e_band[c])
         roff_c[i] = roff_c[i] * min(ratio * band / th_on[i], f32(1.0))
@@ -261,9 +264,19 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
         mo = e_on[i] - f32(1.0) if xo >= f32(0.1) else po
         mb = e_band[i] - f32(1.0) if xb >= f32(0.1) else pb
         e_on[i] = mo / mb
+    # Saturated pixels (x_band > 30: the expm1 ratio is exp(x_on - x_band) to float32
+    # precision there; ~12 % of a lit scene's pixels), listed branch-free, their exp in one
+    # vectorised pass (x_on's bits as the exponent scratch: it is not read again).
+    m = 0
     for i in range(n):
-        if x_band[i] > f32(30.0):  # expm1 ratio = exp(x_on - x_band) to float32 precision there
-            e_on[i] = f32(math.exp(min(np.float64(x_on[i]) - np.float64(x_band[i]), 0.0)))
+        bits[m] = i
+        m += x_band[i] > f32(30.0)
+    for c in range(m):
+        i = bits[c]
+        e_band[c] = min(x_on[i] - x_band[i], f32(0.0))
+    _exp32(e_band, 0, m, e_band, x_on.view(np.int32))
+    for c in range(m):
+        e_on[bits[c]] = e_band[c]
     for i in range(n):
         roff_c[i] = roff_c[i] * min(e_on[i] * (th_on[i] + th_off[i]) / th_on[i], f32(1.0))
 
@@ -306,6 +319,21 @@ def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
     scale = b.view(np.float32)
     for k in range(xs.size):
         o[k] = o[k] * scale[k]
+
+
+def _exp32_one(v):  # pragma: no cover - compiled
+    """:func:`_exp32` of one float32 (the same operations, so the same bits)."""
+    f32 = np.float32
+    v = min(max(v, f32(-87.0)), f32(30.0))
+    n = np.floor(v * f32(1.4426950408889634) + f32(0.5))
+    r = v - n * f32(0.693359375) + n * f32(2.12194440e-4)
+    q = f32(1.0 / 720.0)
+    q = f32(1.0 / 120.0) + r * q
+    q = f32(1.0 / 24.0) + r * q
+    q = f32(1.0 / 6.0) + r * q
+    q = f32(0.5) + r * q
+    q = f32(1.0) + r * q
+    return (f32(1.0) + r * q) * f32(math.ldexp(1.0, int(n)))
 
 
 def _expm1_of(x, e):  # pragma: no cover - compiled
@@ -611,6 +639,7 @@ def _kernels() -> dict:
     globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
                      _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
+                     _exp32_one=jit(_exp32_one),
                      _rates_span=jit(_rates_span), _alpha_span=jit(_alpha_span),
                      _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
@@ -704,7 +733,9 @@ class FastSignal:
         k = _kernels()
         mult = consts[2]
         m = k["changed"](lam, self.lam_c, self.changed, self.values)
-        if 2 * m >= lam.size:  # most changed: every pixel, in vectorised passes
+        # Every pixel in vectorised passes from 40 % changed: per changed pixel the listed
+        # kernel costs ~2.3x what the dense one costs per pixel (measured, one thread).
+        if 5 * m >= 2 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.
             logs = np.log(lam, out=self.logs)
             k["rates_dense"](
@@ -723,6 +754,18 @@ class FastSignal:
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
         )  # fmt: skip
+
+    def warm(self, em) -> None:
+        """Compile (or load from numba's cache) both rates kernels now, not inside a timed
+        step: which one a step takes depends on how many pixels changed. The caches are
+        forgotten after (the next step recomputes every pixel's terms)."""
+        lam = np.full(self.lam_c.size, 1e5, np.float32)
+        consts = self._consts(em, em.t + 0.01)
+        with _LAUNCH:
+            self._cache(em, lam, consts, _threads())  # all changed: the dense kernel
+            lam[0] = 2e5
+            self._cache(em, lam, consts, _threads())  # one changed: the listed one
+        self.invalidate()
 
     def photocurrent(self, image: np.ndarray) -> np.ndarray | None:
         """The photocurrent of an 8-bit render at the sensor size (flat float32, a reused
