@@ -5,7 +5,8 @@ all pixels; :class:`FastSignal` computes the same per-pixel arithmetic (the same
 float64 operations in the same order) in fused loops, and keeps the per-pixel terms that
 depend only on the photocurrent (log level, noise hazards, leak drift, photoreceptor step) for
 the pixels whose input did not change since the last frame, so that only changed pixels pay
-for the transcendental functions. The random draws (fresh noise budgets of the pixels that
+for the transcendental functions (where most changed, every pixel does, in passes that
+vectorise). The random draws (fresh noise budgets of the pixels that
 fired) stay in numpy, in the same order, so the same seed gives the same events, but for
 differences of rounding:
 
@@ -162,8 +163,8 @@ def _rates_dense_kernel(lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     """:func:`_rates_kernel` for every pixel (most changed: a video's frame, a moving
     render), the same operations in the same order, so the same bits, in ``parts``
     contiguous slices of loops that each vectorise (no gather, no call in the loop); the
-    photoreceptor step (a libm ``expm1``) and the rare saturated suppression ratio in
-    scalar passes of their own."""
+    photoreceptor step's libm ``expm1`` (dim pixels only) in a scalar pass of its own, the
+    saturated suppression ratios on a list of their own."""
     for j in prange(parts):
         lo, hi = _bounds(lam.size, parts, j)
         _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
@@ -184,28 +185,12 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     k_ord, inv_k, beta_m1, corner_k = consts[7], consts[8], consts[9], consts[10]
     photo, closed, log_corner = consts[11] != 0, consts[12] != 0, consts[13]
     # Slices from 0 (see _exp32: a signed lo would stop vectorisation).
-    lam, logs, th_on, th_off, gain = (
-        lam[lo:hi],
-        logs[lo:hi],
-        th_on[lo:hi],
-        th_off[lo:hi],
-        gain[lo:hi],
-    )
-    leak_dark, leak_photo, c_on, c_off = (
-        leak_dark[lo:hi],
-        leak_photo[lo:hi],
-        c_on[lo:hi],
-        c_off[lo:hi],
-    )
-    hot, lam_c, log_c, ron_c, roff_c = (
-        hot[lo:hi],
-        lam_c[lo:hi],
-        log_c[lo:hi],
-        ron_c[lo:hi],
-        roff_c[lo:hi],
-    )
-    lth_c, alpha_c, x_on, x_band = lth_c[lo:hi], alpha_c[lo:hi], x_on[lo:hi], x_band[lo:hi]
-    e_on, e_band, bits = e_on[lo:hi], e_band[lo:hi], bits[lo:hi]
+    lam, logs, th_on, th_off = lam[lo:hi], logs[lo:hi], th_on[lo:hi], th_off[lo:hi]
+    gain, leak_dark, leak_photo = gain[lo:hi], leak_dark[lo:hi], leak_photo[lo:hi]
+    c_on, c_off, hot, lam_c = c_on[lo:hi], c_off[lo:hi], hot[lo:hi], lam_c[lo:hi]
+    log_c, ron_c, roff_c, lth_c = log_c[lo:hi], ron_c[lo:hi], roff_c[lo:hi], lth_c[lo:hi]
+    alpha_c, x_on, x_band, e_on = alpha_c[lo:hi], x_on[lo:hi], x_band[lo:hi], e_on[lo:hi]
+    e_band, bits = e_band[lo:hi], bits[lo:hi]
     n = hi - lo
     if closed:
         for i in range(n):
@@ -582,9 +567,8 @@ def sorted_events(
     t: np.ndarray, index: np.ndarray, on: np.ndarray, width: int, dtype: np.dtype
 ) -> np.ndarray:
     """Events (``dtype``: t [us], x, y, p) sorted by ``floor(t * 1e6)``, stably, from times
-    ``t`` [s], flat pixel indices and polarities (N,): one counting-sort pass writing the
-    records: a
-    counting sort over the microseconds the events span (a step's events span its interval),
+    ``t`` [s], flat pixel indices and polarities (N,): one counting-sort pass over the
+    microseconds the events span (a step's events span its interval) writing the records;
     numpy's stable ``argsort`` where the span is much longer than the events are many."""
     t_us = np.floor(t * 1e6).astype(np.int64)
     ev = np.empty(t_us.size, dtype=dtype)
