@@ -172,7 +172,7 @@ def test_protective_stop_aborts_within_100ms_and_sends_nothing_more(emulator, tm
     st = emulator.status()
     print(f"stop request {st['stop_latency_ms']:.1f} ms after the protective stop")
     assert st["stop_latency_ms"] is not None and st["stop_latency_ms"] < 100
-    assert st["commands_after_stop"] == 0
+    assert st["commands_after_stop"] == 0, st["commands_after_stop_names"]
 
 
 def test_emulator_killed_mid_move_gives_a_clear_error_within_3s(tmp_path):
@@ -283,7 +283,7 @@ def _assert_clean_fault(rc, res, err, before, after, fault: str) -> None:
         if "dashboard_stop" in res:
             assert f"dashboard stop: {res['dashboard_stop']}" in err
         assert after["stop_latency_ms"] is not None and after["stop_latency_ms"] < 100
-        assert after["commands_after_stop"] == 0
+        assert after["commands_after_stop"] == 0, after["commands_after_stop_names"]
     if fault == "stall":
         assert "stalled" in res["reason"], res["reason"]
 

@@ -112,7 +112,7 @@ class UrSimServer:
         self.stall_until = 0.0
         self.fault_time: float | None = None
         self.stop_latency_ms: float | None = None
-        self.after_stop = 0
+        self.after_stop, self.after_stop_names = 0, []
         self.rtde_sessions = 0
         self.script_uploads = 0
         self.dashboard_stops = 0
@@ -209,6 +209,7 @@ class UrSimServer:
             "protective_stop": self.plant.protective_stop,
             "stop_latency_ms": self.stop_latency_ms,
             "commands_after_stop": self.after_stop,
+            "commands_after_stop_names": self.after_stop_names[:20],
             "program_running": self.program_running,
             "connections": self.connection_count(),
             "rtde_sessions": self.rtde_sessions,
@@ -220,7 +221,7 @@ class UrSimServer:
     def protective_stop(self) -> None:
         self.plant.protective_stop = True
         self.fault_time = time.monotonic()
-        self.stop_latency_ms, self.after_stop = None, 0
+        self.stop_latency_ms, self.after_stop, self.after_stop_names = None, 0, []
         self.log("fault: protective stop")
 
     # ------------------------------------------------------------------ RTDE
@@ -394,6 +395,9 @@ class UrSimServer:
             self.rejected += 1
         if self.stop_latency_ms is not None and cmd not in STOPS:
             self.after_stop += 1
+            self.after_stop_names.append(
+                f"{NAMES.get(cmd, cmd)}{'' if accepted else ' (rejected)'}"
+            )
         if cmd in STOPS:
             self._stop_requested(str(NAMES.get(cmd)), now)
 

@@ -478,68 +478,93 @@ def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, off, out_t
     return n, d1 - sign * kept * th, prev
 
 
+def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_noise, d_mid,
+                  tl_mid, d_fin, tl_fin, fin_off, t_a, t_end, refractory, off, out_t, out_i,
+                  out_on, base, per):  # fmt: skip  # pragma: no cover - compiled
+    """Threshold crossings of slice ``j`` of ``parts`` of the pixel list ``lst[:m]``, written
+    from slot ``base + j * per`` (while below the slice's end); returns their number.
+    ``mode`` 0: threshold pixels over the step; 1: noisy pixels up to their noise event (the
+    state there into ``d_mid`` / ``tl_mid``); 2: noisy pixels from their noise event on. Final
+    states (modes 0, 2) into ``d_fin`` / ``tl_fin`` from slot ``fin_off``."""
+    c0, c1 = _bounds(m, parts, j)
+    k = base + j * per
+    end = k + per
+    for c in range(c0, c1):
+        i = lst[c]
+        if mode == 2:
+            d0, prev, ts, te = np.float64(d_mid[c]), tl_mid[c], t_noise[c], t_end
+        else:
+            d0, prev, ts = np.float64(diff[i]), t_last[i], t_a
+            te = t_noise[c] if mode == 1 else t_end
+        k, dr, tr = _crossings(
+            d0, np.float64(slope[i]), ts, te, np.float64(th_on[i]), np.float64(th_off[i]), prev,
+            refractory, i, off, out_t, out_i, out_on, k, end,
+        )  # fmt: skip
+        if mode == 1:
+            d_mid[c] = np.float32(dr)
+            tl_mid[c] = tr
+        else:
+            d_fin[fin_off + c] = dr
+            tl_fin[fin_off + c] = tr
+    return k - base - j * per
+
+
+def _join(counts, base, per, out_t, out_i, out_on):  # pragma: no cover - compiled
+    """Moves the slices' events (slice ``j`` from ``base + j * per``) down into one run from
+    ``base``, in slice order; returns its end."""
+    n = base
+    for j in range(counts.size):
+        _compact(out_t, base + j * per, counts[j], n)
+        _compact(out_i, base + j * per, counts[j], n)
+        _compact(out_on, base + j * per, counts[j], n)
+        n += counts[j]
+    return n
+
+
 def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_noise, pol,
                    n_noisy, d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i, out_on,
                    parts):  # fmt: skip  # pragma: no cover - compiled
     """Events of the listed pixels, in the numpy path's order (threshold pixels; then the
     noisy pixels' crossings before their noise event, the noise events, the crossings after).
-    Commits diff / last-event times only when every event fit in the buffers; returns the
-    number of events (> buffer size: nothing committed, call again with larger buffers)."""
+    Each crossing pass splits its list between the threads (slice j writing into its own part
+    of the free buffer, the parts joined in list order). Commits diff / last-event times only
+    when every event fit in the buffers; returns the number of events (> buffer size: nothing
+    committed, call again with larger buffers)."""
     cap = out_t.size
     m = n_cand + n_noisy
     d_fin = np.empty(m, np.float64)
     tl_fin = np.empty(m, np.float64)
-    # Threshold pixels: slice j of the list writes from slot j * per; joined in list order.
-    per = cap // parts
     counts = np.zeros(parts, np.int64)
-    for j in prange(parts):
-        c0, c1 = _bounds(n_cand, parts, j)
-        k = j * per
-        for c in range(c0, c1):
-            i = cand[c]
-            k, d_fin[c], tl_fin[c] = _crossings(
-                np.float64(diff[i]), np.float64(slope[i]), t_a, t_end, np.float64(th_on[i]),
-                np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, k,
-                (j + 1) * per,
-            )  # fmt: skip
-        counts[j] = k - j * per
-    if counts.max() > per:  # a slice overflowed: ask for room for the largest one everywhere
-        return cap + parts * counts.max()
     n = 0
-    for j in range(parts):
-        _compact(out_t, j * per, counts[j], n)
-        _compact(out_i, j * per, counts[j], n)
-        _compact(out_on, j * per, counts[j], n)
-        n += counts[j]
-    for c in range(n_noisy):
-        i = noisy[c]
-        n, dm, tl = _crossings(
-            np.float64(diff[i]), np.float64(slope[i]), t_a, t_noise[c], np.float64(th_on[i]),
-            np.float64(th_off[i]), t_last[i], refractory, i, off, out_t, out_i, out_on, n, cap,
-        )  # fmt: skip
-        d_mid[c] = np.float32(dm)
-        tl_mid[c] = tl
-    for c in range(n_noisy):
-        # The noise event fires unless a crossing's refractory period still holds the pixel.
-        if t_noise[c] >= tl_mid[c] + refractory:
-            tl_mid[c] = t_noise[c]
-            d_mid[c] = np.float32(0.0)
-            if n < cap:
-                out_t[n] = t_noise[c]
-                out_i[n] = noisy[c] if pol[c] else noisy[c] + off
-                out_on[n] = pol[c]
-            n += 1
-    for c in range(n_noisy):
-        i = noisy[c]
-        n, d_fin[n_cand + c], tl_fin[n_cand + c] = _crossings(
-            np.float64(d_mid[c]), np.float64(slope[i]), t_noise[c], t_end, np.float64(th_on[i]),
-            np.float64(th_off[i]), tl_mid[c], refractory, i, off, out_t, out_i, out_on, n, cap,
-        )  # fmt: skip
-    if n <= cap:
-        for c in range(m):
-            i = cand[c] if c < n_cand else noisy[c - n_cand]
-            diff[i] = np.float32(d_fin[c])
-            t_last[i] = tl_fin[c]
+    for mode in range(3):
+        if mode == 2:
+            for c in range(n_noisy):
+                # The noise event fires unless a crossing's refractory period holds the pixel.
+                if t_noise[c] >= tl_mid[c] + refractory:
+                    tl_mid[c] = t_noise[c]
+                    d_mid[c] = np.float32(0.0)
+                    if n < cap:
+                        out_t[n] = t_noise[c]
+                        out_i[n] = noisy[c] if pol[c] else noisy[c] + off
+                        out_on[n] = pol[c]
+                    n += 1
+            if n > cap:
+                return n
+        lst, mm = (cand, n_cand) if mode == 0 else (noisy, n_noisy)
+        per = (cap - n) // parts
+        for j in prange(parts):
+            counts[j] = _slice_events(
+                mode, j, parts, lst, mm, diff, t_last, slope, th_on, th_off, t_noise, d_mid,
+                tl_mid, d_fin, tl_fin, 0 if mode == 0 else n_cand, t_a, t_end, refractory, off,
+                out_t, out_i, out_on, n, per,
+            )  # fmt: skip
+        if counts.max() > per:  # a slice overflowed: ask for room for the largest everywhere
+            return cap + parts * counts.max()
+        n = _join(counts, n, per, out_t, out_i, out_on)
+    for c in prange(m):  # the two lists hold different pixels: no write meets another
+        i = cand[c] if c < n_cand else noisy[c - n_cand]
+        diff[i] = np.float32(d_fin[c])
+        t_last[i] = tl_fin[c]
     return n
 
 
@@ -623,7 +648,8 @@ def _kernels() -> dict:
     globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
                      _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
-                     _exp32_one=jit(_exp32_one),
+                     _exp32_one=jit(_exp32_one), _slice_events=jit(_slice_events),
+                     _join=jit(_join),
                      _rates_span=jit(_rates_span), _alpha_span=jit(_alpha_span),
                      _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
