@@ -277,17 +277,20 @@ def test_prefetched_keeps_order_raises_in_place_and_stops() -> None:
         for x in prefetched(bad()):
             got.append(x)
     assert got == [0, 1, 2]
-    pulled = []
+    pulled, released = [], []
 
     def endless():
         k = 0
-        while True:
-            pulled.append(k)
-            yield k
-            k += 1
+        try:
+            while True:
+                pulled.append(k)
+                yield k
+                k += 1
+        finally:
+            released.append(True)  # a video source releases its capture here
 
     it = prefetched(endless(), depth=2)
     assert [next(it) for _ in range(5)] == list(range(5))
     it.close()  # the consumer stops: the thread ends, having read at most depth + 2 ahead
     assert not any(t.name == "evgrasp-prefetch" for t in threading.enumerate())
-    assert len(pulled) <= 5 + 2 + 2
+    assert len(pulled) <= 5 + 2 + 2 and released == [True]

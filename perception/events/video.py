@@ -208,6 +208,8 @@ def prefetched(items: Iterator, depth: int = 2) -> Iterator:
         try:
             for x in items:
                 if not put((x, None)):
+                    if hasattr(items, "close"):  # the consumer stopped: release the source now
+                        items.close()
                     return
         except BaseException as e:  # handed to the consumer
             put((done, e))
