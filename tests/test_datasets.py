@@ -94,16 +94,19 @@ def test_a_killed_worker_then_a_rerun_gives_identical_data(reference, tmp_path) 
     deadline = time.monotonic() + 120
     killed = False
     while not killed and time.monotonic() < deadline and proc.poll() is None:
-        # Mid-run: the worker has started making samples (over 1.5 s of CPU: past its
-        # imports) and the last shard is not complete.
+        # Mid-run: the worker has started making samples (its first shard is written, or
+        # over 1.5 s of CPU on a slow machine: past its imports) and the last shard is not
+        # complete. (CPU time alone missed the window on a fast machine: the worker made
+        # both shards within 1.5 s.)
         for child in _children(proc.pid):
             if "spawn_main" in Path(f"/proc/{child}/cmdline").read_text():
                 fields = Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()
                 cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-                if cpu_s > 1.5 and not (folder / shard_name(1)).exists():
+                started = cpu_s > 1.5 or (folder / shard_name(0)).exists()
+                if started and not (folder / shard_name(1)).exists():
                     os.kill(child, signal.SIGKILL)
                     killed = True
-        time.sleep(0.02)
+        time.sleep(0.005)
     _, err = proc.communicate(timeout=120)
     assert killed, "no worker was caught mid-run"
     assert proc.returncode == 2 and "a worker process died" in err and "Traceback" not in err
