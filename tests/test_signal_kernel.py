@@ -11,10 +11,14 @@ pass while a real divergence fails.
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+from evgrasp.core.workers import SPIN_COUNT
 from evgrasp.envs.event_window import EventWindow
 from evgrasp.perception.events import EventEmulator, get_preset
 
@@ -233,3 +237,23 @@ def test_dense_and_listed_rates_kernels_give_the_same_bits(name) -> None:
     assert np.any(alpha == 1.0) and np.any(alpha < 1.0)
     for a, b in zip(*out, strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [({}, SPIN_COUNT), ({"OMP_WAIT_POLICY": "ACTIVE"}, None), ({"GOMP_SPINCOUNT": "7"}, "7")],
+)
+def test_kernels_shorten_openmps_idle_spin_unless_the_user_chose(env, expected) -> None:
+    # Before the first parallel launch loads OpenMP (which reads the variable once).
+    code = (
+        "import os, evgrasp\n"
+        "from evgrasp.perception.events import photocurrent_kernel, signal_kernel\n"
+        "assert 'GOMP_SPINCOUNT' not in os.environ or os.environ['GOMP_SPINCOUNT'] == '7'\n"
+        "signal_kernel._kernels()\n"
+        "print(os.environ.get('GOMP_SPINCOUNT'))\n"
+    )
+    base = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    proc = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[-1] == str(expected)

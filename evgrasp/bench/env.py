@@ -7,9 +7,10 @@ moving step (``mj_step`` x frame_skip, the event camera's RGB render and the dep
 render at ``depth_size``, no shadows, as the env renders; nothing else), interleaved in blocks
 with the env's steps on the compiled and the numpy signal path, with the breakdown of a moving
 step (render, emulator, window, the rest); sync vs async vector envs; and what two threads
-deliver over one on compute-bound work (the ceiling of a two-worker speedup). Each bare step is
-paired with one of the env's moving steps: it starts from the same physics state (the arm
-where the env's renders saw it) right after it; the ratio is that of the paired sums.
+deliver over one on compute-bound work (the ceiling of a two-worker speedup). Env and bare
+steps run in plain loops (blocks); each bare block replays the physics states the env's block
+started its steps from (the arm where the env's renders saw it) right after it; the ratio is
+that of the paired sums.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import mujoco
 import numpy as np
 
 from evgrasp.core.files import log
+from evgrasp.core.workers import brief_spin_wait
 
 ENV_ID = "evgrasp/TransparentCubeGrasp-v0"
 
@@ -60,23 +62,25 @@ def _raw_steps_per_s(env, actions: np.ndarray) -> float:
     return len(actions) / (time.perf_counter() - t0)
 
 
-def _bare_step_s(env, start: tuple) -> float:
-    """Wall time [s] of one bare step of a moving events step from physics state ``start``:
+def _bare_block_s(env, starts: list[tuple]) -> float:
+    """Wall time [s] of a plain loop of bare steps, one from each physics state in ``starts``:
     ``mj_step`` x frame_skip, the event camera's RGB render and the depth camera's render at
     ``depth_size`` (no shadows), nothing else. The env's state is restored after."""
     u = env.unwrapped
     m, d = u.model, u.data
     r, (w, h) = u._renderer, u.config.depth_size
     after = _state(d)
-    _restore(d, start)
-    t0 = time.perf_counter()
-    mujoco.mj_step(m, d, nstep=u._n_sub)
-    r.radiance(d, as_uint8=True)
-    r.true_depth(d, size=(h, w))
-    dt = time.perf_counter() - t0
+    total = 0.0
+    for start in starts:
+        _restore(d, start)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=u._n_sub)
+        r.radiance(d, as_uint8=True)
+        r.true_depth(d, size=(h, w))
+        total += time.perf_counter() - t0
     _restore(d, after)
     mujoco.mj_forward(m, d)
-    return dt
+    return total
 
 
 def _state(d: mujoco.MjData) -> tuple:
@@ -123,11 +127,13 @@ class _StepTimer:
 
 def _moving_events(env, n: int, blocks: int) -> dict:
     """Moving steps/s on the compiled and the numpy signal path and of the bare loop, in
-    ``blocks`` interleaved blocks of ``n`` steps; the bare loop is paired with the compiled
-    path: after each of its env steps, one bare step from the same physics state (the same
-    arm pose: a render's cost depends on it by up to 2x here; and the same moment of this
-    shared machine, whose speed drifts by 2x within minutes). Best block of each, the ratio
-    of the paired sums over all blocks, and the compiled path's breakdown in [ms] per step."""
+    ``blocks`` interleaved blocks of ``n`` steps, each a plain loop (what a training loop
+    sees: a step's cost depends on what ran just before it, e.g. idle kernel threads still
+    spinning). The bare block replays the physics states the compiled block's steps started
+    from, right after it: the same arm poses (a render's cost depends on the pose by up to 2x
+    here) at nearly the same moment of this shared machine, whose speed drifts by 2x within
+    minutes. Best block of each, the ratio of the paired sums over all blocks, and the
+    compiled path's breakdown in [ms] per step."""
     u = env.unwrapped
     em = u.emulator
     fast = em._fast
@@ -147,20 +153,19 @@ def _moving_events(env, n: int, blocks: int) -> dict:
                 continue
             em._fast = fast if kind == "fast" else None
             timer.reset()
-            wall = bare = 0.0
+            wall, starts = 0.0, []
             for a in block:
-                start = _state(u.data)
+                starts.append(_state(u.data))
                 t0 = time.perf_counter()
                 _, _, term, trunc, _ = env.step(a)
                 if term or trunc:
                     env.reset()
                 wall += time.perf_counter() - t0
-                if kind == "fast":
-                    timer.active = False
-                    bare += _bare_step_s(env, start)
-                    timer.active = True
             runs[kind].append(n / wall)
             if kind == "fast":
+                timer.active = False  # a bare step's renders are not the env's
+                bare = _bare_block_s(env, starts)
+                timer.active = True
                 runs["bare"].append(n / bare)
                 paired[0] += wall
                 paired[1] += bare
@@ -205,6 +210,7 @@ def _machine_parallelism(total: int = 40_000_000, repeat: int = 3) -> float | No
 
     if not accel.available():
         return None
+    brief_spin_wait()  # as the emulator's kernels set it: the first launch loads OpenMP
     import numba
 
     @numba.njit(parallel=True)

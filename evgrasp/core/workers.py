@@ -16,6 +16,23 @@ BLAS_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM
                    "NUMBA_NUM_THREADS": "1"}  # fmt: skip
 RENDER_ONE_THREAD = {"LP_NUM_THREADS": "1"}
 
+# GNU OpenMP (numba's usual thread pool here) keeps its idle threads spinning for 300,000
+# iterations after each parallel region before they sleep (its default while OMP_WAIT_POLICY
+# is unset). Between the emulator's kernels the env renders with Mesa's llvmpipe, whose
+# threads need those cores: a tenth of that spin took a moving events step from 45-52 to
+# 54-64 steps/s (2 cores, plain loops, interleaved), and no kernel got slower.
+SPIN_COUNT = "30000"
+
+
+def brief_spin_wait() -> None:
+    """Shorten OpenMP's idle spin (``GOMP_SPINCOUNT``) unless the user chose a wait policy.
+
+    Takes effect only when called before the OpenMP runtime loads (numba loads it at its
+    first parallel kernel launch); a no-op for numba's other thread pools (TBB, workqueue).
+    """
+    if "OMP_WAIT_POLICY" not in os.environ:
+        os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
+
 
 @contextlib.contextmanager
 def worker_env(render_threads: bool = False) -> Iterator[None]:

@@ -16,6 +16,8 @@ import functools
 
 import numpy as np
 
+from evgrasp.core.workers import brief_spin_wait
+
 
 def _linear_kernel(img, lut, dark, out):  # pragma: no cover - compiled
     """Pinhole photocurrent of an 8-bit RGB ``img`` (H, W, 3), any strides, into flat
@@ -46,6 +48,7 @@ prange = range  # numba.prange inside the compiled kernels
 
 @functools.cache
 def _kernels() -> dict:
+    brief_spin_wait()  # before numba's first parallel launch loads OpenMP
     import numba
 
     # error_model="numpy": IEEE division (no zero test per division, which blocks SIMD).

@@ -48,6 +48,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from evgrasp.core.workers import brief_spin_wait
 from evgrasp.perception.events.pixel import PixelParams
 
 
@@ -636,6 +637,7 @@ prange = range  # numba.prange inside the compiled kernels
 
 @functools.cache
 def _kernels() -> dict:
+    brief_spin_wait()  # before numba's first parallel launch loads OpenMP
     import numba
 
     # error_model="numpy": a float division by zero gives inf / nan as IEEE says instead of
