@@ -2,7 +2,8 @@
 
 Spawned workers inherit the parent's environment when they start; :func:`worker_env` sets one
 thread each for BLAS and numba (and, unless ``render_threads``, for Mesa's llvmpipe) while
-they start, so that W workers use W cores rather than W times the machine.
+they start, so that W workers use W cores rather than W times the machine;
+:func:`brief_spin_wait` keeps OpenMP's idle threads from holding the cores a render needs.
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ RENDER_ONE_THREAD = {"LP_NUM_THREADS": "1"}
 # GNU OpenMP (numba's usual thread pool here) keeps its idle threads spinning for 300,000
 # iterations after each parallel region before they sleep (its default while OMP_WAIT_POLICY
 # is unset). Between the emulator's kernels the env renders with Mesa's llvmpipe, whose
-# threads need those cores: a tenth of that spin took a moving events step from 45-52 to
-# 54-64 steps/s (2 cores, plain loops, interleaved), and no kernel got slower.
+# threads need those cores: a tenth of that spin took a moving events step from 45-50 to
+# 52-64 steps/s (2 cores, plain loops, five interleaved pairs); no kernel got slower.
 SPIN_COUNT = "30000"
 
 
