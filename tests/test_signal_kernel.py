@@ -225,7 +225,8 @@ def test_dense_and_listed_rates_kernels_give_the_same_bits(name) -> None:
         else:
             k = sk._kernels()
             m = k["changed"](lam, fs.lam_c, fs.changed, fs.values)
-            k["alpha"](lam, fs.alpha_c, consts[3], consts[4], consts[2])
+            z, bits = fs._scratch[3], fs._scratch[4]
+            k["alpha"](lam, fs.alpha_c, z, bits, consts[3], consts[4], consts[2], 1)
             logs = np.log(fs.values[:m])
             k["rates"](fs.changed, m, lam, logs, em._theta_on, em._theta_off, em._gain,
                        em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, *caches,
@@ -234,7 +235,12 @@ def test_dense_and_listed_rates_kernels_give_the_same_bits(name) -> None:
         # Both branches of each special case were taken.
         assert np.any(fs._scratch[1] > 30.0) and np.any(fs._scratch[1] < 30.0)
     alpha = out[0][5]
-    assert np.any(alpha == 1.0) and np.any(alpha < 1.0)
+    # 1 - exp(z) below z = -0.1, the series above: both taken, and saturated pixels.
+    assert np.any(alpha == 1.0) and np.any((alpha > 0.1) & (alpha < 1.0)) and np.any(alpha < 0.09)
+    p = preset.pixel
+    z = p.photoreceptor_bandwidth_max * lam / (lam + np.float64(p.photoreceptor_corner))
+    exact = -np.expm1(z * (-2.0 * np.pi * 0.02))
+    assert np.max(np.abs(alpha / exact - 1.0)) < 1e-6
     for a, b in zip(*out, strict=True):
         assert np.array_equal(a, b)
 

@@ -18,7 +18,9 @@ differences of rounding:
   of the float32 difference: within 5e-6, and ``e^-87`` for a ratio below it, on a hazard
   below ``e^-17`` of the ON one);
 * the bright-light factor of the noise (:func:`bright_noise_factor`, numpy's ``exp``) comes
-  from :func:`_exp32` too (within 3e-7).
+  from :func:`_exp32` too (within 3e-7);
+* the photoreceptor step ``-expm1(z)`` (numpy's ``expm1``) is ``1 - exp(z)`` by
+  :func:`_exp32` below z = -0.1 and its series above (within 6e-7; :func:`_alpha`).
 
 Either moves an event across a microsecond boundary or a threshold now and then (tests
 compare the two paths: >= 99.5 % of the events identical, the statistics within 0.5 %).
@@ -164,7 +166,6 @@ def _rates_dense_kernel(lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     """:func:`_rates_kernel` for every pixel (most changed: a video's frame, a moving
     render), the same operations in the same order, so the same bits, in ``parts``
     contiguous slices of loops that each vectorise (no gather, no call in the loop); the
-    photoreceptor step's libm ``expm1`` (dim pixels only) in a scalar pass of its own, the
     saturated suppression ratios on a list of their own."""
     for j in prange(parts):
         lo, hi = _bounds(lam.size, parts, j)
@@ -237,7 +238,7 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     for i in range(n):
         lam_c[i] = lam[i]
         log_c[i] = logs[i]
-    _alpha_span(lam, alpha_c, e_band, fpr_max, lam_pr, mult)
+    _alpha_span(lam, alpha_c, e_band, bits, fpr_max, lam_pr, mult)
     _exp32(x_on, 0, n, e_on, bits)
     _exp32(x_band, 0, n, e_band, bits)
     for i in range(n):
@@ -267,18 +268,19 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
         roff_c[i] = roff_c[i] * min(e_on[i] * (th_on[i] + th_off[i]) / th_on[i], f32(1.0))
 
 
-def _alpha_span(lam, alpha, z, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
-    """:func:`_alpha` of every ``lam`` into ``alpha`` (``z``: scratch), vectorised but for
-    the pixels that need the ``expm1`` call (dim ones)."""
+def _alpha_span(lam, alpha, z, bits, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
+    """:func:`_alpha` of every ``lam`` into ``alpha`` (``z``, ``bits``: scratch), in loops
+    that vectorise: ``exp`` by :func:`_exp32`, the series as a select."""
     f32 = np.float32
-    for i in range(lam.size):
+    n = lam.size
+    for i in range(n):
         x = lam[i]
-        zi = fpr_max * x / (x + lam_pr) * mult
-        z[i] = zi
-        alpha[i] = f32(1.0) if zi < -20.0 else f32(0.0)
-    for i in range(lam.size):
-        if z[i] >= -20.0:
-            alpha[i] = -f32(math.expm1(z[i]))
+        z[i] = fpr_max * x / (x + lam_pr) * mult
+    _exp32(z, 0, n, alpha, bits)
+    for i in range(n):
+        zi = z[i]
+        series = -_expm1_series(zi)
+        alpha[i] = f32(1.0) - alpha[i] if zi < f32(-0.1) else series
 
 
 def _exp32(x, lo, hi, out, bits):  # pragma: no cover - compiled
@@ -334,18 +336,32 @@ def _expm1_of(x, e):  # pragma: no cover - compiled
     )
 
 
+def _expm1_series(z):  # pragma: no cover - compiled
+    """``expm1(z)`` for ``|z| <= 0.1`` (float32): its series to z^6 (truncation < 2e-11
+    relative, below float32 rounding)."""
+    f32 = np.float32
+    return z * (f32(1.0) + z * (f32(0.5) + z * (f32(1.0 / 6.0) + z * (
+        f32(1.0 / 24.0) + z * (f32(1.0 / 120.0) + z * f32(1.0 / 720.0))))))  # fmt: skip
+
+
 def _alpha(x, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
-    """Photoreceptor step ``-expm1(f_pr(x) * mult)`` (float32)."""
+    """Photoreceptor step ``-expm1(f_pr(x) * mult)`` (float32; ``mult`` < 0): ``1 - exp(z)``
+    by :func:`_exp32_one` below z = -0.1 (no cancellation there; exactly 1 below z = -17.4,
+    as numpy's), the series above: within 6e-7 of the float64 value (2M photocurrents, spans
+    0.1-20 ms); :func:`_alpha_span`'s bits.
+    (libm's scalar ``expm1`` per dim pixel cost ~9 ns, the photoreceptor step of a video's
+    every sub-step ~2.8 ms at VGA on one thread.)"""
+    f32 = np.float32
     z = fpr_max * x / (x + lam_pr) * mult
-    # expm1(z) is -1 to the last bit of a float32 below z = -17.4 (tested for numpy's and
-    # libm's): no call for bright pixels.
-    return np.float32(1.0) if z < -20.0 else -np.float32(math.expm1(z))
+    series = -_expm1_series(z)
+    return f32(1.0) - _exp32_one(z) if z < f32(-0.1) else series
 
 
-def _alpha_kernel(lam, alpha_c, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
-    """Every pixel's photoreceptor step (the frame interval changed)."""
-    for i in prange(lam.size):
-        alpha_c[i] = _alpha(lam[i], fpr_max, lam_pr, mult)
+def _alpha_kernel(lam, alpha_c, z, bits, fpr_max, lam_pr, mult, parts):  # pragma: no cover
+    """Every pixel's photoreceptor step (the frame interval changed), in ``parts`` slices."""
+    for j in prange(parts):
+        lo, hi = _bounds(lam.size, parts, j)
+        _alpha_span(lam[lo:hi], alpha_c[lo:hi], z[lo:hi], bits[lo:hi], fpr_max, lam_pr, mult)
 
 
 def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
@@ -653,7 +669,8 @@ def _kernels() -> dict:
                      _exp32_one=jit(_exp32_one), _slice_events=jit(_slice_events),
                      _join=jit(_join),
                      _rates_span=jit(_rates_span), _alpha_span=jit(_alpha_span),
-                     _expm1_of=jit(_expm1_of), prange=numba.prange)  # fmt: skip
+                     _expm1_of=jit(_expm1_of), _expm1_series=jit(_expm1_series),
+                     prange=numba.prange)  # fmt: skip
     return {"changed": jit(_changed_kernel), "rates": par(_rates_kernel),
             "rates_dense": par(_rates_dense_kernel),
             "alpha": par(_alpha_kernel), "pixels": par(_pixels_kernel),
@@ -758,7 +775,8 @@ class FastSignal:
             self.mult = mult
             return
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
-            k["alpha"](lam, self.alpha_c, consts[3], consts[4], mult)
+            z, bits = self._scratch[3], self._scratch[4]
+            k["alpha"](lam, self.alpha_c, z, bits, consts[3], consts[4], mult, parts)
             self.mult = mult
         logs = np.log(self.values[:m], out=self.logs[:m])
         k["rates"](
@@ -820,7 +838,8 @@ class FastSignal:
         if self.held:  # this step's log level and photoreceptor step; the held hazards
             log_src = np.log(lam, out=self.values)
             alpha_src = self.alpha_h
-            k["alpha"](lam, alpha_src, consts[3], consts[4], consts[2])
+            z, bits = self._scratch[3], self._scratch[4]
+            k["alpha"](lam, alpha_src, z, bits, consts[3], consts[4], consts[2], parts)
         else:
             self._cache(em, lam, consts, parts)
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
