@@ -365,57 +365,72 @@ def _alpha_kernel(lam, alpha_c, z, bits, fpr_max, lam_pr, mult, parts):  # pragm
 
 
 def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
-                  roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span,
-                  t_a, t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
+                  roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span,
+                  inv_span, t_a, t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
     """Per-pixel update of pixels ``lo:hi`` from the cached terms: photoreceptor step, noise
     budgets, leak drift; lists the pixels that can fire, from slot ``lo`` of each list.
-    Returns (n_cand, n_noisy, n_fire, n_spent)."""
+    Returns (n_cand, n_noisy, n_fire, n_spent).
+
+    Two passes: the arithmetic of every pixel as selects (a loop that vectorises; ``kind``:
+    0 quiet, 1 threshold candidate, 2 noisy), then the lists from ``kind``. ``slope`` is
+    written for every pixel (read only for listed ones)."""
     zero = np.float32(0.0)
     t_recent = t_a - refractory
-    n_cand = n_noisy = n_fire = n_spent = lo
-    for i in range(lo, hi):
-        ron, roff, lth = ron_c[i], roff_c[i], lth_c[i]
-        dl = np.float32(np.float64(log_c[i]) - level[i])
-        dl = dl * alpha_c[i]
-        sl = dl * inv_span + lth
-        level[i] = level[i] + np.float64(dl)
+    # Slices from 0 (see _exp32: a signed lo would stop vectorisation).
+    lv, df, tls, bo, bf = level[lo:hi], diff[lo:hi], t_last[lo:hi], b_on[lo:hi], b_off[lo:hi]
+    thm, lg, al, ro, rf = th_min[lo:hi], log_c[lo:hi], alpha_c[lo:hi], ron_c[lo:hi], roff_c[lo:hi]
+    lt, sp, kd = lth_c[lo:hi], slope[lo:hi], kind[lo:hi]
+    n = hi - lo
+    for i in range(n):
+        ron, roff = ro[i], rf[i]
+        dl = np.float32(np.float64(lg[i]) - lv[i])
+        dl = dl * al[i]
+        sl = dl * inv_span + lt[i]
+        lv[i] = lv[i] + np.float64(dl)
         # Noise budgets, by time rescaling; blind for the refractory period after an event.
-        b1 = b_on[i] - ron * span
-        b2 = b_off[i] - roff * span
-        start = t_a
-        tl = t_last[i]
-        if tl > t_recent:
-            start = min(tl + refractory, t_end)
-            blind = np.float32(start - t_a)
-            b1 = b1 + ron * blind
-            b2 = b2 + roff * blind
-        b_on[i] = b1
-        b_off[i] = b2
-        d0 = diff[i]
-        if b1 <= zero or b2 <= zero:
-            on = b1 <= zero
-            if on:
-                fire[n_fire] = i
-                n_fire += 1
-                tn = t_end + np.float64(b1) / np.float64(ron)
-            else:
-                tn = t_end + np.float64(b2) / np.float64(roff)
-            if b2 <= zero:
-                spent[n_spent] = i
-                n_spent += 1
-            noisy[n_noisy] = i
-            t_noise[n_noisy] = min(max(tn, start), t_end)
-            pol[n_noisy] = on
-            n_noisy += 1
-            slope[i] = sl
-            continue
+        tl = tls[i]
+        blind = np.float32(min(tl + refractory, t_end) - t_a) if tl > t_recent else zero
+        b1 = bo[i] - ron * span
+        b2 = bf[i] - roff * span
+        b1 = b1 + ron * blind
+        b2 = b2 + roff * blind
+        bo[i] = b1
+        bf[i] = b2
+        d0 = df[i]
         d1 = sl * span + d0
-        if abs(d1) >= th_min[i] or abs(d0) >= th_min[i]:
-            cand[n_cand] = i
+        th = thm[i]
+        k = np.int8(1) if abs(d1) >= th or abs(d0) >= th else np.int8(0)
+        k = np.int8(2) if b1 <= zero or b2 <= zero else k
+        kd[i] = k
+        sp[i] = sl
+        df[i] = d1 if k == 0 else d0
+    n_cand = n_noisy = n_fire = n_spent = lo
+    for i in range(n):
+        k = kd[i]
+        if k == 0:
+            continue
+        g = lo + i
+        if k == 1:
+            cand[n_cand] = g
             n_cand += 1
-            slope[i] = sl
+            continue
+        b1, b2 = bo[i], bf[i]
+        tl = tls[i]
+        start = min(tl + refractory, t_end) if tl > t_recent else t_a
+        on = b1 <= zero
+        if on:
+            fire[n_fire] = g
+            n_fire += 1
+            tn = t_end + np.float64(b1) / np.float64(ro[i])
         else:
-            diff[i] = d1
+            tn = t_end + np.float64(b2) / np.float64(rf[i])
+        if b2 <= zero:
+            spent[n_spent] = g
+            n_spent += 1
+        noisy[n_noisy] = g
+        t_noise[n_noisy] = min(max(tn, start), t_end)
+        pol[n_noisy] = on
+        n_noisy += 1
     return n_cand - lo, n_noisy - lo, n_fire - lo, n_spent - lo
 
 
@@ -432,8 +447,8 @@ def _compact(buf, lo, m, dest):  # pragma: no cover - compiled
 
 
 def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
-                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a,
-                   t_end, refractory, parts):  # fmt: skip  # pragma: no cover - compiled
+                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span, inv_span,
+                   t_a, t_end, refractory, parts):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_pixels_chunk` over all pixels in ``parts`` contiguous slices (in parallel),
     the lists joined in pixel order: the serial loop's lists exactly. Returns (n_cand,
     n_noisy, n_fire, n_spent)."""
@@ -443,8 +458,8 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
         lo, hi = _bounds(n, parts, j)
         counts[j, 0], counts[j, 1], counts[j, 2], counts[j, 3] = _pixels_chunk(
             lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
-            lth_c, slope, cand, noisy, t_noise, pol, fire, spent, span, inv_span, t_a, t_end,
-            refractory,
+            lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span, inv_span, t_a,
+            t_end, refractory,
         )  # fmt: skip
     tot = np.zeros(4, np.int64)
     for j in range(parts):
@@ -724,6 +739,7 @@ class FastSignal:
         self.ron_c, self.roff_c, self.lth_c = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
         self.mult = f32(np.nan)
         self.slope = np.zeros(n, f32)
+        self.kind = np.zeros(n, np.int8)  # the pixels kernel's quiet / candidate / noisy
         self.cand, self.noisy = np.zeros(n, np.int64), np.zeros(n, np.int64)
         self.fire, self.spent = np.zeros(n, np.int64), np.zeros(n, np.int64)
         self.t_noise, self.pol = np.zeros(n, np.float64), np.zeros(n, np.bool_)
@@ -845,8 +861,8 @@ class FastSignal:
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
             log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
-            self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, consts[0],
-            consts[1], t_a, float(t_end), float(p.refractory), parts,
+            self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
+            consts[0], consts[1], t_a, float(t_end), float(p.refractory), parts,
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn as the numpy path draws them (ON, then OFF).
         em._budget_on[self.fire[:n_fire]] = em.rng.standard_exponential(n_fire, dtype=np.float32)
