@@ -249,7 +249,7 @@ def test_dense_and_listed_rates_kernels_give_the_same_bits(name) -> None:
     ("env", "expected"),
     [({}, SPIN_COUNT), ({"OMP_WAIT_POLICY": "ACTIVE"}, None), ({"GOMP_SPINCOUNT": "7"}, "7")],
 )
-def test_kernels_shorten_openmps_idle_spin_unless_the_user_chose(env, expected) -> None:
+def test_kernels_shorten_openmps_idle_spin_unless_the_user_chose(env, expected, tmp_path) -> None:
     # Before the first parallel launch loads OpenMP (which reads the variable once).
     code = (
         "import os, evgrasp\n"
@@ -259,7 +259,9 @@ def test_kernels_shorten_openmps_idle_spin_unless_the_user_chose(env, expected) 
         "print(os.environ.get('GOMP_SPINCOUNT'))\n"
     )
     base = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    # From a folder without the source checkout: the installed package (a regular install's
+    # evgrasp/ folder in the checkout lacks the subpackages mapped from envs/, ...).
     proc = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+                          text=True, timeout=120, cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split()[-1] == str(expected)
