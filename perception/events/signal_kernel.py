@@ -244,10 +244,7 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     for i in range(n):
         xo, xb = x_on[i], x_band[i]
         # _expm1_of, as selects (a branch in the loop stops vectorisation).
-        po = xo * (f32(1.0) + xo * (f32(0.5) + xo * (f32(1.0 / 6.0) + xo * (
-            f32(1.0 / 24.0) + xo * f32(1.0 / 120.0)))))  # fmt: skip
-        pb = xb * (f32(1.0) + xb * (f32(0.5) + xb * (f32(1.0 / 6.0) + xb * (
-            f32(1.0 / 24.0) + xb * f32(1.0 / 120.0)))))  # fmt: skip
+        po, pb = _expm1_series(xo), _expm1_series(xb)
         mo = e_on[i] - f32(1.0) if xo >= f32(0.1) else po
         mb = e_band[i] - f32(1.0) if xb >= f32(0.1) else pb
         e_on[i] = mo / mb
@@ -326,22 +323,16 @@ def _exp32_one(v):  # pragma: no cover - compiled
 
 def _expm1_of(x, e):  # pragma: no cover - compiled
     """``expm1(x)`` (float32) from ``e = exp(x)`` (:func:`_exp32`): ``e - 1`` from x = 0.1
-    (relative error < 3.3e-6 there), the Taylor series below (< 1e-7: float32 rounding)."""
-    f32 = np.float32
-    if x >= f32(0.1):
-        return e - f32(1.0)
-    return x * (
-        f32(1.0)
-        + x * (f32(0.5) + x * (f32(1.0 / 6.0) + x * (f32(1.0 / 24.0) + x * f32(1.0 / 120.0))))
-    )
+    (relative error < 3.3e-6 there), :func:`_expm1_series` below."""
+    return e - np.float32(1.0) if x >= np.float32(0.1) else _expm1_series(x)
 
 
 def _expm1_series(z):  # pragma: no cover - compiled
-    """``expm1(z)`` for ``|z| <= 0.1`` (float32): its series to z^6 (truncation < 2e-11
-    relative, below float32 rounding)."""
+    """``expm1(z)`` for ``|z| <= 0.1`` (float32): its Taylor series to z^5 (truncation
+    < 1.4e-9 relative, below float32 rounding). The one series of every kernel here."""
     f32 = np.float32
     return z * (f32(1.0) + z * (f32(0.5) + z * (f32(1.0 / 6.0) + z * (
-        f32(1.0 / 24.0) + z * (f32(1.0 / 120.0) + z * f32(1.0 / 720.0))))))  # fmt: skip
+        f32(1.0 / 24.0) + z * f32(1.0 / 120.0)))))  # fmt: skip
 
 
 def _alpha(x, fpr_max, lam_pr, mult):  # pragma: no cover - compiled
