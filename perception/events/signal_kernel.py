@@ -465,40 +465,24 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
     return tot[0], tot[1], tot[2], tot[3]
 
 
-def _crossings(d0, s, t_s, t_e, th_on, th_off, prev, refractory, pix, off, out_t, out_i,
-               out_on, n, cap):  # fmt: skip  # pragma: no cover - compiled
-    """Threshold crossings of ``d0 + s (t - t_s)`` in [t_s, t_e] (float64), after a last
-    event at ``prev``; writes them from slot ``n`` (while below ``cap``; an OFF event's index
-    is ``pix + off``). Returns (n, diff at t_e, last event time)."""
-    d1 = d0 + s * (t_e - t_s)
-    up = d1 >= 0
-    if up:
-        th = th_on
-        reach = max(d0, d1)
-        sign = 1.0
+def _levels(d0, d1, th_on, th_off):  # pragma: no cover - compiled
+    """The threshold levels a diff going from ``d0`` to ``d1`` reaches (float64): (number of
+    levels, threshold, sign: +1 ON when ``d1 >= 0``, -1 OFF)."""
+    if d1 >= 0:
+        th, reach, sign = th_on, max(d0, d1), 1.0
     else:
-        th = th_off
-        reach = -min(d0, d1)
-        sign = -1.0
+        th, reach, sign = th_off, -min(d0, d1), -1.0
     kf = math.floor(reach / th)
-    k = int(kf) if kf > 0 else 0
-    kept = 0
-    for j in range(1, k + 1):
-        lvl = sign * j * th
-        pending = d0 >= lvl if up else d0 <= lvl
-        frac = 0.0 if pending or s == 0 else (lvl - d0) / s
-        tc = t_s + max(frac, 0.0)
-        tev = max(tc, prev + refractory)
-        if tev > t_e:
-            break
-        if n < cap:
-            out_t[n] = tev
-            out_i[n] = pix if up else pix + off
-            out_on[n] = up
-        n += 1
-        kept += 1
-        prev = tev
-    return n, d1 - sign * kept * th, prev
+    return (int(kf) if kf > 0 else 0), th, sign
+
+
+def _level_time(j, sign, th, d0, s, t_s):  # pragma: no cover - compiled
+    """When ``d0 + s (t - t_s)`` reaches level ``j`` (``sign * j * th``): ``t_s`` where it is
+    already there (pending from an earlier step)."""
+    lvl = sign * j * th
+    pending = d0 >= lvl if sign > 0 else d0 <= lvl
+    frac = 0.0 if pending or s == 0 else (lvl - d0) / s
+    return t_s + max(frac, 0.0)
 
 
 def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_noise, d_mid,
@@ -508,7 +492,13 @@ def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_
     from slot ``base + j * per`` (while below the slice's end); returns their number.
     ``mode`` 0: threshold pixels over the step; 1: noisy pixels up to their noise event (the
     state there into ``d_mid`` / ``tl_mid``); 2: noisy pixels from their noise event on. Final
-    states (modes 0, 2) into ``d_fin`` / ``tl_fin`` from slot ``fin_off``."""
+    states (modes 0, 2) into ``d_fin`` / ``tl_fin`` from slot ``fin_off``.
+
+    A pixel's crossings of ``d0 + s (t - ts)`` in [ts, te] after a last event at ``prev``
+    are at its levels' times, each held to ``prev + refractory`` (an OFF event's index is
+    ``pix + off``). The loop is written here, not in a helper: a compiled call with array
+    arguments counts references to each array per call (~40 ns a pixel, 7x the crossings'
+    own work, measured; inlining in numba's IR kept the counting)."""
     c0, c1 = _bounds(m, parts, j)
     k = base + j * per
     end = k + per
@@ -519,16 +509,28 @@ def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_
         else:
             d0, prev, ts = np.float64(diff[i]), t_last[i], t_a
             te = t_noise[c] if mode == 1 else t_end
-        k, dr, tr = _crossings(
-            d0, np.float64(slope[i]), ts, te, np.float64(th_on[i]), np.float64(th_off[i]), prev,
-            refractory, i, off, out_t, out_i, out_on, k, end,
-        )  # fmt: skip
+        s = np.float64(slope[i])
+        d1 = d0 + s * (te - ts)
+        n_lv, th, sign = _levels(d0, d1, np.float64(th_on[i]), np.float64(th_off[i]))
+        kept = 0
+        for lv in range(1, n_lv + 1):
+            tev = max(_level_time(lv, sign, th, d0, s, ts), prev + refractory)
+            if tev > te:
+                break
+            if k < end:
+                out_t[k] = tev
+                out_i[k] = i if sign > 0 else i + off
+                out_on[k] = sign > 0
+            k += 1
+            kept += 1
+            prev = tev
+        dr = d1 - sign * kept * th
         if mode == 1:
             d_mid[c] = np.float32(dr)
-            tl_mid[c] = tr
+            tl_mid[c] = prev
         else:
             d_fin[fin_off + c] = dr
-            tl_fin[fin_off + c] = tr
+            tl_fin[fin_off + c] = prev
     return k - base - j * per
 
 
@@ -669,10 +671,11 @@ def _kernels() -> dict:
     # Threads: numba's pool (``numba.set_num_threads``; vector-env workers use one each).
     par = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
     # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
-    globals().update(_pow32=jit(_pow32), _crossings=jit(_crossings), _alpha=jit(_alpha),
+    globals().update(_pow32=jit(_pow32), _levels=jit(_levels), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
                      _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
-                     _exp32_one=jit(_exp32_one), _slice_events=jit(_slice_events),
+                     _exp32_one=jit(_exp32_one), _level_time=jit(_level_time),
+                     _slice_events=jit(_slice_events),
                      _join=jit(_join),
                      _rates_span=jit(_rates_span), _alpha_span=jit(_alpha_span),
                      _expm1_of=jit(_expm1_of), _expm1_series=jit(_expm1_series),
