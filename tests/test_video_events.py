@@ -219,19 +219,25 @@ def test_open_video_reads_an_mp4(tmp_path) -> None:
 
 
 def test_frame_change_compiled_and_numpy_agree(monkeypatch) -> None:
-    """The frame-change pass (largest log change, sub-steps) gives the same numbers compiled
-    and in numpy, and the log change is the largest ``|log b - log a|``."""
+    """The frame-change pass (largest log change, sub-steps, the pixels that need them) gives
+    the same numbers compiled and in numpy, the log change is the largest ``|log b - log a|``
+    and the listed pixels are those whose own sub-step count exceeds 1."""
     pytest.importorskip("numba")
-    from evgrasp.perception.events.video import frame_change
+    from evgrasp.perception.events.video import frame_change, frame_change_pixels
 
     rng = np.random.default_rng(4)
     a = rng.uniform(1e3, 1e6, 20_000).astype(np.float32)
     b = (a * np.exp(rng.normal(0, 0.3, a.size))).astype(np.float32)
     limits = ratio_limits(rng.uniform(0.15, 0.3, a.size), 0.5, "deviation")
     fast = frame_change(a, b, limits)
+    big, n, pixels = frame_change_pixels(a, b, limits)
+    own = [substep_count(a[i : i + 1], b[i : i + 1], limits[i : i + 1]) for i in range(500)]
+    assert list(pixels[pixels < 500]) == [i for i in range(500) if own[i] > 1]
+    assert 0 < pixels.size < a.size
     monkeypatch.setenv("EVGRASP_NO_NUMBA", "1")
     slow = frame_change(a, b, limits)
-    assert fast == slow
+    assert fast == slow == (big, n)
+    assert np.array_equal(frame_change_pixels(a, b, limits)[2], pixels)
     want = np.max(np.abs(np.log(b.astype(np.float64)) - np.log(a.astype(np.float64))))
     assert fast[0] == pytest.approx(want, rel=1e-12)
     assert fast[1] == substep_count(a, b, limits) > 1
@@ -294,3 +300,77 @@ def test_prefetched_keeps_order_raises_in_place_and_stops() -> None:
     it.close()  # the consumer stops: the thread ends, having read at most depth + 2 ahead
     assert not any(t.name == "evgrasp-prefetch" for t in threading.enumerate())
     assert len(pulled) <= 5 + 2 + 2 and released == [True]
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_signal_path_noise_does_not_depend_on_the_step(fast) -> None:
+    """A still scene stepped through the signal path in 20 ms and in 2 ms steps: the same ON
+    and OFF counts (a fresh budget carries the hazard past the old one's end, and a pixel
+    whose two budgets run out in one step fires both, a step apart), and the static path's."""
+    if fast:
+        pytest.importorskip("numba")
+    preset = small_preset()
+    surface = PrintFrames(64, 48)(texture(np.random.default_rng(5), 48, 64))
+    counts = []
+    for span in (0.02, 0.002):
+        em = EventEmulator(preset, scene_lux=30.0, seed=3, distortion=False, fast=fast)
+        em.reset(surface, 0.0)
+        lam = em.photocurrent(surface).ravel()
+        ev = np.concatenate(
+            [em.step_photocurrent(lam, k * span) for k in range(1, round(3.0 / span) + 1)]
+        )
+        ev = ev[ev["t"] >= 500_000]  # after the steady state's start
+        counts.append((int(ev["p"].sum()), int((ev["p"] == 0).sum())))
+    em = EventEmulator(preset, scene_lux=30.0, seed=3, distortion=False, fast=fast)
+    em.reset(surface, 0.0)
+    still = em.accumulate_static(surface, 2.5).reshape(2, -1).sum(1)
+    (on20, off20), (on2, off2) = counts
+    assert min(on2, off2) > 5000
+    assert on20 == pytest.approx(on2, rel=0.03) and off20 == pytest.approx(off2, rel=0.03)
+    assert on2 == pytest.approx(still[0], rel=0.04) and off2 == pytest.approx(still[1], rel=0.04)
+
+
+def _edge_pan(n: int) -> list[np.ndarray]:
+    """A smooth texture with one sharp bright square, panned 0.6 px per frame (sub-pixel):
+    the square's edges need sub-steps, the rest of the frame does not."""
+    rng = np.random.default_rng(6)
+    img = texture(rng, 72, 128).astype(np.float32)
+    img[24:48, 40:64] = 250.0
+    out = []
+    for k in range(n):
+        m = np.float32([[1, 0, -0.6 * k], [0, 1, 0]])
+        shifted = cv2.warpAffine(img, m, (96, 72), flags=cv2.INTER_LINEAR)
+        out.append(PrintFrames(96, 72)(np.clip(np.round(shifted), 0, 255).astype(np.uint8)))
+    return out
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_substeps_where_needed_keep_the_statistics_of_fine_global_substeps(fast, monkeypatch):
+    """Sub-steps only for the pixels whose own change needs them (the rest step once a
+    frame) against every pixel in finer sub-steps (fraction 0.1): counts per polarity within
+    2 %, event time quartiles within 1 ms."""
+    if fast:
+        pytest.importorskip("numba")
+    from evgrasp.perception.events import video
+
+    preset = small_preset(96, 72)
+    frames = _edge_pan(26)
+
+    def run(fraction: float) -> tuple[np.ndarray, VideoStats]:
+        em = EventEmulator(preset, scene_lux=30.0, seed=2, distortion=False, fast=fast)
+        stats = VideoStats()
+        ev = list(emulate_frames(em, iter(frames), 50.0, fraction=fraction, stats=stats))
+        return np.concatenate(ev), stats
+
+    local, stats = run(0.5)
+    assert stats.max_substeps > 1
+    assert 0 < stats.substep_pixels < 0.2 * 96 * 72 * (len(frames) - 1)
+    monkeypatch.setattr(video, "LOCAL_SUBSTEPS_MAX", 0.0)  # every pixel in the sub-steps
+    fine, fine_stats = run(0.1)
+    assert fine_stats.substeps >= 2.5 * stats.substeps
+    assert len(fine) > 5000
+    for p in (0, 1):
+        n_l, n_f = int((local["p"] == p).sum()), int((fine["p"] == p).sum())
+        assert n_l == pytest.approx(n_f, rel=0.02)
+    q = [0.25, 0.5, 0.75]
+    assert np.allclose(np.quantile(local["t"], q), np.quantile(fine["t"], q), atol=1000)

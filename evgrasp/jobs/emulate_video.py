@@ -91,6 +91,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
     n = counted["n"]
     duration = stats.duration_s
     pixels = preset.width * preset.height
+    moving = max(stats.frames - 1 - stats.still_frames, 0)
     result = {
         "video": str(args.video_path),
         "frames": stats.frames,
@@ -105,6 +106,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
         "on_fraction": counted["on"] / n if n else 0.0,
         "substeps": stats.substeps,
         "max_substeps_per_frame": stats.max_substeps,
+        "substep_pixel_fraction": stats.substep_pixels / (pixels * moving) if moving else 0.0,
         "still_frames": stats.still_frames,
         "substep_fraction": args.substep_fraction,
         "substep_rule": getattr(args, "substep_rule", "deviation"),

@@ -16,6 +16,7 @@ renders made with the preset's pinhole intrinsics come out as the real camera wo
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from collections.abc import Iterator
@@ -405,6 +406,35 @@ class EventEmulator:
         flat += idx
         return flat
 
+    _STATE = ("_level", "_diff", "_t_last", "_budget_on", "_budget_off")
+    """The per-pixel state the signal path carries from step to step."""
+    _PARAMS = ("_theta_on", "_theta_off", "_gain", "_leak_dark", "_leak_photo", "_c_on",
+               "_c_off", "_hot_on", "_theta_min", "_leak")  # fmt: skip
+    """Per-pixel sensor terms the signal path reads."""
+
+    def subset(self, pixels: np.ndarray) -> EventEmulator:
+        """A compact emulator of the flat pixels ``pixels`` (ascending, (M,)) for signal-path
+        steps of their photocurrent (:meth:`_signal_raw`, flat (M,); event indices 0..M-1 in
+        the list): their sensor terms and present state copied, the noise draws shared (one
+        stream, the same order on either signal path). :meth:`absorb` writes its state back."""
+        from evgrasp.perception.events.signal_kernel import FastSignal
+
+        sub = copy.copy(self)
+        sub.__dict__.pop("_rates", None)  # an instance's hook (held hazards) is not the subset's
+        for name in self._STATE + self._PARAMS:
+            setattr(sub, name, getattr(self, name)[pixels])
+        sub._hot_idx = np.flatnonzero(sub._hot_on)
+        sub._fast = None if self._fast is None else FastSignal(pixels.size, self.preset.pixel)
+        return sub
+
+    def absorb(self, sub: EventEmulator, pixels: np.ndarray) -> None:
+        """Take the state of :meth:`subset` ``sub`` of ``pixels`` (stepped to this emulator's
+        present time) back into those pixels."""
+        if abs(sub.t - self.t) > 1e-12:
+            raise EventError(f"the subset is at t={sub.t}, the emulator at t={self.t}")
+        for name in self._STATE:
+            getattr(self, name)[pixels] = getattr(sub, name)
+
     def _step(self, image: np.ndarray, t_end: float):
         lam = self._step_input(image, t_end)
         return None if lam is None else self._signal_raw(lam, t_end)
@@ -459,6 +489,13 @@ class EventEmulator:
         fire_on = self._budget_on <= 0
         spent_off = self._budget_off <= 0
         noisy = np.flatnonzero(fire_on | spent_off)
+        both = noisy[fire_on[noisy] & spent_off[noisy]]
+        if both.size:  # both spent in this step: the earlier fires, the other waits a step
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_on = t_end + self._budget_on[both] / r_on[both].astype(np.float64)
+                t_off = t_end + self._budget_off[both] / r_off[both].astype(np.float64)
+            fire_on[both[t_on > t_off]] = False
+            spent_off[both[t_on <= t_off]] = False
         pol = fire_on[noisy]
         starts = np.full(noisy.size, t_a)
         if recent.size and noisy.size:
@@ -469,8 +506,13 @@ class EventEmulator:
             rate = np.where(pol, r_on[noisy], r_off[noisy]).astype(np.float64)
             budget = np.where(pol, self._budget_on[noisy], self._budget_off[noisy])
             t_noise = np.clip(t_end + budget / rate, starts, t_end)
-        self._budget_on[fire_on] = self.rng.standard_exponential(int(fire_on.sum()), dtype=f32)
-        self._budget_off[spent_off] = self.rng.standard_exponential(int(spent_off.sum()), dtype=f32)
+        # A fresh budget for the spent ones, less the hazard already past the budget's end in
+        # this step (time rescaling from the noise event on, not from the step's end: a fresh
+        # budget from t_end lost ~r span / 2 of every pixel's noise, 7 % at 20 ms steps).
+        self._budget_on[fire_on] += self.rng.standard_exponential(int(fire_on.sum()), dtype=f32)
+        self._budget_off[spent_off] += self.rng.standard_exponential(
+            int(spent_off.sum()), dtype=f32
+        )
         # Threshold crossings of the linear diff; pixels with a noise event are split there.
         diff_start = self._diff
         diff_end = slope * f32(span)

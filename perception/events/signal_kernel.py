@@ -408,16 +408,18 @@ def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
         b1, b2 = bo[i], bf[i]
         tl = tls[i]
         start = min(tl + refractory, t_end) if tl > t_recent else t_a
-        on = b1 <= zero
+        # Both budgets spent: the earlier fires, the other stays spent (it fires next step).
+        t_on = t_end + np.float64(b1) / np.float64(ro[i]) if b1 <= zero else np.inf
+        t_off = t_end + np.float64(b2) / np.float64(rf[i]) if b2 <= zero else np.inf
+        on = b1 <= zero and (b2 > zero or t_on <= t_off)
         if on:
             fire[n_fire] = g
             n_fire += 1
-            tn = t_end + np.float64(b1) / np.float64(ro[i])
+            tn = t_on
         else:
-            tn = t_end + np.float64(b2) / np.float64(rf[i])
-        if b2 <= zero:
             spent[n_spent] = g
             n_spent += 1
+            tn = t_off
         noisy[n_noisy] = g
         t_noise[n_noisy] = min(max(tn, start), t_end)
         pol[n_noisy] = on
@@ -858,9 +860,10 @@ class FastSignal:
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
             consts[0], consts[1], t_a, float(t_end), float(p.refractory), parts,
         )  # fmt: skip
-        # Fresh budgets for the spent ones, drawn as the numpy path draws them (ON, then OFF).
-        em._budget_on[self.fire[:n_fire]] = em.rng.standard_exponential(n_fire, dtype=np.float32)
-        em._budget_off[self.spent[:n_spent]] = em.rng.standard_exponential(
+        # Fresh budgets for the spent ones, drawn and carried as the numpy path does (ON, then
+        # OFF; each less the hazard past its end in this step).
+        em._budget_on[self.fire[:n_fire]] += em.rng.standard_exponential(n_fire, dtype=np.float32)
+        em._budget_off[self.spent[:n_spent]] += em.rng.standard_exponential(
             n_spent, dtype=np.float32
         )
         while True:

@@ -8,7 +8,10 @@ reached at ``static_s + k / fps`` [s]; before the first frame plays it is held s
 
 Between two frames the radiance is interpolated linearly (the photocurrent is affine in the
 image, so this is linear in photocurrent too) in equal sub-steps whose number is chosen from
-the change, per frame, by the worst pixel (:func:`ratio_limits`, :func:`substep_count`):
+the change, per frame, by the worst pixel (:func:`ratio_limits`, :func:`substep_count`); only
+the pixels whose own change needs more than one take them (:func:`substep_pixels`), the
+others step once per frame (a pan over a photo: ~0.03 % of the pixels), unless that is most
+of the frame:
 
 * ``rule="change"``: no pixel's log photocurrent moves more than ``fraction`` of its smaller
   threshold per sub-step, the bound ESIM (Rebecq et al. 2018) and v2e (Hu et al. 2021) put on
@@ -48,6 +51,9 @@ STILL_LOG_CHANGE = 1e-3
 criterion for a changed static scene)."""
 DEFAULT_FRACTION = 0.5
 """Default largest log change per sub-step, as a fraction of the pixel's smaller threshold."""
+LOCAL_SUBSTEPS_MAX = 0.5
+"""Largest fraction of a frame's pixels that take the sub-steps on their own (the rest stepping
+once); beyond it every pixel takes them (one pass per sub-step is then the cheaper)."""
 
 
 def is_video_input(path: str | Path) -> bool:
@@ -117,13 +123,17 @@ class VideoSource:
 
 
 def _values(img: np.ndarray, where: Path) -> np.ndarray:
-    """uint8 BGR(A) or gray pixels -> uint8 RGB or gray (a view); others as :func:`_to_unit`."""
+    """uint8 BGR(A) or gray pixels -> uint8 RGB or gray (contiguous: the print table reads
+    them so, and OpenCV swaps the channels ~5x faster than numpy copies a reversed view);
+    others as :func:`_to_unit`."""
     if img.dtype != np.uint8:
         return _to_unit(img, where)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return img[..., 0]
+    if img.ndim == 3 and img.shape[2] in (3, 4):
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB)
     if img.ndim == 3:
-        img = img[..., :3][..., ::-1]
-        if img.shape[2] == 1:
-            img = img[..., 0]
+        return np.ascontiguousarray(img[..., ::-1])
     return img
 
 
@@ -303,6 +313,8 @@ class VideoStats:
         substeps: Signal-path sub-steps taken (all moving frames together).
         still_frames: Frames that did not change (static path).
         max_substeps: Most sub-steps of one frame interval.
+        substep_pixels: Pixels that took the sub-steps, summed over the frames (the others
+            step once per frame).
         duration_s: Emulated time [s] (static lead-in plus playing time).
     """
 
@@ -310,6 +322,7 @@ class VideoStats:
     substeps: int = 0
     still_frames: int = 0
     max_substeps: int = 0
+    substep_pixels: int = 0
     duration_s: float = 0.0
 
 
@@ -360,28 +373,50 @@ def substep_count(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> i
 
 def frame_change(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> tuple[float, int]:
     """(largest log change ``max |log lam_b - log lam_a|``, :func:`substep_count`) of two
-    frames' photocurrents (flat (N,), > 0): one compiled pass where numba is installed, the
-    same float64 operations in numpy otherwise (the same result)."""
+    frames' photocurrents (flat (N,), > 0)."""
+    big, n, _ = frame_change_pixels(lam_a, lam_b, limits)
+    return big, n
+
+
+def substep_pixels(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """The pixels (flat, ascending) that need more than one sub-step between two frames'
+    photocurrents (flat (N,), > 0): those whose own :func:`substep_count` exceeds 1."""
+    return frame_change_pixels(lam_a, lam_b, limits)[2]
+
+
+def frame_change_pixels(
+    lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray
+) -> tuple[float, int, np.ndarray]:
+    """:func:`frame_change` and :func:`substep_pixels` together: one compiled pass where
+    numba is installed, the same float64 operations in numpy otherwise (the same result)."""
     from evgrasp.perception.events import accel
 
     if accel.available():
-        big, worst = _change_kernel()(lam_a, lam_b, limits)
+        out = np.empty(lam_a.size, np.int64)
+        big, worst, m = _change_kernel()(lam_a, lam_b, limits, out)
+        pixels = out[:m].copy()
     else:
         a, b = lam_a.astype(np.float64), lam_b.astype(np.float64)
         r = np.maximum(a, b) / np.minimum(a, b)
         big = float(np.max(r))
-        worst = float(np.max((r - 1.0) / limits))
-    return math.log(big), max(1, math.ceil(worst - 1e-9))
+        w = (r - 1.0) / limits
+        worst = float(np.max(w))
+        pixels = np.flatnonzero(w - 1e-9 > 1.0)
+    return math.log(big), max(1, math.ceil(worst - 1e-9)), pixels
 
 
-def _change_pass(lam_a, lam_b, limits):  # pragma: no cover - compiled
+def _change_pass(lam_a, lam_b, limits, out):  # pragma: no cover - compiled
     big, worst = 1.0, 0.0
+    m = 0
     for i in range(lam_a.size):
         a, b = np.float64(lam_a[i]), np.float64(lam_b[i])
         r = max(a, b) / min(a, b)
         big = max(big, r)
-        worst = max(worst, (r - 1.0) / limits[i])
-    return big, worst
+        w = (r - 1.0) / limits[i]
+        worst = max(worst, w)
+        out[m] = i  # listed branch-free: the slot is kept only if the pixel needs sub-steps
+        m += w - 1e-9 > 1.0
+    return big, worst, m
 
 
 @functools.cache
@@ -451,6 +486,40 @@ class _HeldRates:
             self.em._rates = self._own
 
 
+def _substeps(lam_a: np.ndarray, lam_b: np.ndarray, t_a: float, t_b: float, n: int):
+    """(photocurrent, end time [s]) of the ``n`` equal sub-steps from ``lam_a`` at ``t_a``
+    to ``lam_b`` at ``t_b``: the photocurrent is affine in the radiance, so the sub-step's is
+    interpolated."""
+    for j in range(1, n + 1):
+        w = np.float32(j / n)
+        sub = lam_b if j == n else (np.float32(1.0) - w) * lam_a + w * lam_b
+        yield sub, (t_b if j == n else t_a + (t_b - t_a) * (j / n))
+
+
+def _local_substeps(emulator, lam_a, lam_b, t_b: float, n: int, local: np.ndarray) -> np.ndarray:
+    """One frame interval with sub-steps where they are needed: every pixel in one step to
+    ``lam_b`` at ``t_b``, except the pixels ``local`` (those whose own change needs more than
+    one sub-step), which take the ``n`` sub-steps (their hazards held at ``lam_b``) on a
+    compact copy of their state (:meth:`~.emulator.EventEmulator.subset`). The interval's
+    events, sorted. (A pan over a photo: ~0.03 % of a VGA frame's pixels need sub-steps, yet
+    the frame's worst pixel asked 2-4 of every pixel.)"""
+    t_a = emulator.t
+    sub = emulator.subset(local)
+    t, idx, on = emulator._signal_raw(lam_b, t_b)
+    mine = np.zeros(lam_b.size, bool)
+    mine[local] = True
+    keep = ~mine[idx]
+    parts = [(t[keep], idx[keep], on[keep])]
+    a, b = lam_a[local], lam_b[local]
+    with _HeldRates(sub) as held:
+        held.hold(b, t_a + (t_b - t_a) / n)
+        for lam, t_end in _substeps(a, b, t_a, t_b, n):
+            ts, js, ons = sub._signal_raw(np.ascontiguousarray(lam, np.float32), t_end)
+            parts.append((ts, local[js], ons))
+    emulator.absorb(sub, local)
+    return emulator._to_events(*(np.concatenate([q[k] for q in parts]) for k in range(3)))
+
+
 def emulate_frames(
     emulator,
     frames: Iterator[np.ndarray],
@@ -508,7 +577,7 @@ def emulate_frames(
         stats.frames += 1
         t_frame = static_s + k / fps
         lam = emulator.photocurrent(frame).ravel()
-        change, n = frame_change(prev_lam, lam, limits)
+        change, n, local = frame_change_pixels(prev_lam, lam, limits)
         if change <= STILL_LOG_CHANGE:
             stats.still_frames += 1
             still_until = t_frame
@@ -517,17 +586,22 @@ def emulate_frames(
         t_prev = emulator.t
         stats.substeps += n
         stats.max_substeps = max(stats.max_substeps, n)
-        with _HeldRates(emulator) as held:
-            if n > 1:
-                held.hold(lam, t_prev + (t_frame - t_prev) / n)
-            for j in range(1, n + 1):
-                # The photocurrent is affine in the radiance: the sub-step's, interpolated.
-                w = np.float32(j / n)
-                sub = lam if j == n else (np.float32(1.0) - w) * prev_lam + w * lam
-                t = t_frame if j == n else t_prev + (t_frame - t_prev) * (j / n)
-                yield _after(emulator.step_photocurrent(sub, t), order)
-                if on_time:
-                    on_time(emulator.t)
+        if local.size > LOCAL_SUBSTEPS_MAX * lam.size:  # most of the frame: every pixel
+            local = np.arange(lam.size)
+        stats.substep_pixels += local.size
+        if 0 < local.size < lam.size:
+            ev = _local_substeps(emulator, prev_lam, lam, t_frame, n, local)
+            yield _after(ev, order)
+            if on_time:
+                on_time(emulator.t)
+        else:
+            with _HeldRates(emulator) as held:
+                if n > 1:
+                    held.hold(lam, t_prev + (t_frame - t_prev) / n)
+                for sub, t in _substeps(prev_lam, lam, t_prev, t_frame, n):
+                    yield _after(emulator.step_photocurrent(sub, t), order)
+                    if on_time:
+                        on_time(emulator.t)
         prev, prev_lam, still_until = frame, lam, t_frame
     yield from flush_still(prev)
     stats.duration_s = emulator.t
