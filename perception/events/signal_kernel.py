@@ -355,16 +355,44 @@ def _alpha_kernel(lam, alpha_c, z, bits, fpr_max, lam_pr, mult, parts):  # pragm
         _alpha_span(lam[lo:hi], alpha_c[lo:hi], z[lo:hi], bits[lo:hi], fpr_max, lam_pr, mult)
 
 
+PIXEL_BLOCK = 4096
+"""Pixels per block of :func:`_pixels_chunk`: both passes run on a block while its arrays are
+in the core's cache (~60 bytes a pixel), so the list pass and the records it writes for the
+crossings kernel read cached values."""
+
+
 def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
-                  roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span,
-                  inv_span, t_a, t_end, refractory):  # fmt: skip  # pragma: no cover - compiled
+                  roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on,
+                  th_off, rec_c, rec_n, span, inv_span, t_a, t_end,
+                  refractory):  # fmt: skip  # pragma: no cover - compiled
     """Per-pixel update of pixels ``lo:hi`` from the cached terms: photoreceptor step, noise
     budgets, leak drift; lists the pixels that can fire, from slot ``lo`` of each list.
     Returns (n_cand, n_noisy, n_fire, n_spent).
 
-    Two passes: the arithmetic of every pixel as selects (a loop that vectorises; ``kind``:
-    0 quiet, 1 threshold candidate, 2 noisy), then the lists from ``kind``. ``slope`` is
-    written for every pixel (read only for listed ones)."""
+    Block by block (:data:`PIXEL_BLOCK`), two passes: the arithmetic of every pixel as selects
+    (a loop that vectorises; ``kind``: 0 quiet, 1 threshold candidate, 2 noisy), then the
+    lists from ``kind``, each listed pixel's diff, slope, last event time and thresholds
+    (float64, exact) into its list's records ``rec_c`` / ``rec_n`` (5, N), slot for slot, so
+    the crossings kernel reads them in order instead of gathering. ``slope`` is written for
+    every pixel."""
+    n_cand = n_noisy = n_fire = n_spent = lo
+    for b0 in range(lo, hi, PIXEL_BLOCK):
+        b1 = min(b0 + PIXEL_BLOCK, hi)
+        _pixels_arith(b0, b1, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
+                      roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
+                      refractory)  # fmt: skip
+        n_cand, n_noisy, n_fire, n_spent = _pixels_lists(
+            b0, b1, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy, t_noise, pol,
+            fire, spent, kind, th_on, th_off, rec_c, rec_n, t_a, t_end, refractory, n_cand,
+            n_noisy, n_fire, n_spent,
+        )  # fmt: skip
+    return n_cand - lo, n_noisy - lo, n_fire - lo, n_spent - lo
+
+
+def _pixels_arith(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
+                  roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
+                  refractory):  # fmt: skip  # pragma: no cover - compiled
+    """The first pass of :func:`_pixels_chunk` over pixels ``lo:hi``."""
     zero = np.float32(0.0)
     t_recent = t_a - refractory
     # Slices from 0 (see _exp32: a signed lo would stop vectorisation).
@@ -395,22 +423,35 @@ def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
         kd[i] = k
         sp[i] = sl
         df[i] = d1 if k == 0 else d0
-    n_cand = n_noisy = n_fire = n_spent = lo
-    for i in range(n):
-        k = kd[i]
+
+
+def _pixels_lists(lo, hi, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy,
+                  t_noise, pol, fire, spent, kind, th_on, th_off, rec_c, rec_n, t_a, t_end,
+                  refractory, n_cand, n_noisy, n_fire,
+                  n_spent):  # fmt: skip  # pragma: no cover - compiled
+    """The list pass of :func:`_pixels_chunk` over pixels ``lo:hi``, appending to the lists
+    at the given counts; returns the new counts."""
+    zero = np.float32(0.0)
+    t_recent = t_a - refractory
+    for g in range(lo, hi):
+        k = kind[g]
         if k == 0:
             continue
-        g = lo + i
         if k == 1:
             cand[n_cand] = g
+            rec_c[0, n_cand] = diff[g]
+            rec_c[1, n_cand] = slope[g]
+            rec_c[2, n_cand] = t_last[g]
+            rec_c[3, n_cand] = th_on[g]
+            rec_c[4, n_cand] = th_off[g]
             n_cand += 1
             continue
-        b1, b2 = bo[i], bf[i]
-        tl = tls[i]
+        b1, b2 = b_on[g], b_off[g]
+        tl = t_last[g]
         start = min(tl + refractory, t_end) if tl > t_recent else t_a
         # Both budgets spent: the earlier fires, the other stays spent (it fires next step).
-        t_on = t_end + np.float64(b1) / np.float64(ro[i]) if b1 <= zero else np.inf
-        t_off = t_end + np.float64(b2) / np.float64(rf[i]) if b2 <= zero else np.inf
+        t_on = t_end + np.float64(b1) / np.float64(ron_c[g]) if b1 <= zero else np.inf
+        t_off = t_end + np.float64(b2) / np.float64(roff_c[g]) if b2 <= zero else np.inf
         on = b1 <= zero and (b2 > zero or t_on <= t_off)
         if on:
             fire[n_fire] = g
@@ -423,8 +464,13 @@ def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
         noisy[n_noisy] = g
         t_noise[n_noisy] = min(max(tn, start), t_end)
         pol[n_noisy] = on
+        rec_n[0, n_noisy] = diff[g]
+        rec_n[1, n_noisy] = slope[g]
+        rec_n[2, n_noisy] = tl
+        rec_n[3, n_noisy] = th_on[g]
+        rec_n[4, n_noisy] = th_off[g]
         n_noisy += 1
-    return n_cand - lo, n_noisy - lo, n_fire - lo, n_spent - lo
+    return n_cand, n_noisy, n_fire, n_spent
 
 
 def _bounds(n, parts, j):  # pragma: no cover - compiled
@@ -440,8 +486,9 @@ def _compact(buf, lo, m, dest):  # pragma: no cover - compiled
 
 
 def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
-                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span, inv_span,
-                   t_a, t_end, refractory, parts):  # fmt: skip  # pragma: no cover - compiled
+                   lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off,
+                   rec_c, rec_n, span, inv_span, t_a, t_end, refractory,
+                   parts):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_pixels_chunk` over all pixels in ``parts`` contiguous slices (in parallel),
     the lists joined in pixel order: the serial loop's lists exactly. Returns (n_cand,
     n_noisy, n_fire, n_spent)."""
@@ -451,13 +498,16 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
         lo, hi = _bounds(n, parts, j)
         counts[j, 0], counts[j, 1], counts[j, 2], counts[j, 3] = _pixels_chunk(
             lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
-            lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, span, inv_span, t_a,
-            t_end, refractory,
+            lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off, rec_c,
+            rec_n, span, inv_span, t_a, t_end, refractory,
         )  # fmt: skip
     tot = np.zeros(4, np.int64)
     for j in range(parts):
         lo = _bounds(n, parts, j)[0]
         _compact(cand, lo, counts[j, 0], tot[0])
+        for r in range(rec_c.shape[0]):
+            _compact(rec_c[r], lo, counts[j, 0], tot[0])
+            _compact(rec_n[r], lo, counts[j, 1], tot[1])
         _compact(noisy, lo, counts[j, 1], tot[1])
         _compact(t_noise, lo, counts[j, 1], tot[1])
         _compact(pol, lo, counts[j, 1], tot[1])
@@ -487,9 +537,9 @@ def _level_time(j, sign, th, d0, s, t_s):  # pragma: no cover - compiled
     return t_s + max(frac, 0.0)
 
 
-def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_noise, d_mid,
-                  tl_mid, d_fin, tl_fin, fin_off, t_a, t_end, refractory, off, out_t, out_i,
-                  out_on, base, per):  # fmt: skip  # pragma: no cover - compiled
+def _slice_events(mode, j, parts, lst, m, rec, t_noise, d_mid, tl_mid, d_fin, tl_fin, fin_off,
+                  t_a, t_end, refractory, off, out_t, out_i, out_on, base,
+                  per):  # fmt: skip  # pragma: no cover - compiled
     """Threshold crossings of slice ``j`` of ``parts`` of the pixel list ``lst[:m]``, written
     from slot ``base + j * per`` (while below the slice's end); returns their number.
     ``mode`` 0: threshold pixels over the step; 1: noisy pixels up to their noise event (the
@@ -509,11 +559,11 @@ def _slice_events(mode, j, parts, lst, m, diff, t_last, slope, th_on, th_off, t_
         if mode == 2:
             d0, prev, ts, te = np.float64(d_mid[c]), tl_mid[c], t_noise[c], t_end
         else:
-            d0, prev, ts = np.float64(diff[i]), t_last[i], t_a
+            d0, prev, ts = rec[0, c], rec[2, c], t_a
             te = t_noise[c] if mode == 1 else t_end
-        s = np.float64(slope[i])
+        s = rec[1, c]
         d1 = d0 + s * (te - ts)
-        n_lv, th, sign = _levels(d0, d1, np.float64(th_on[i]), np.float64(th_off[i]))
+        n_lv, th, sign = _levels(d0, d1, rec[3, c], rec[4, c])
         kept = 0
         for lv in range(1, n_lv + 1):
             tev = max(_level_time(lv, sign, th, d0, s, ts), prev + refractory)
@@ -548,8 +598,8 @@ def _join(counts, base, per, out_t, out_i, out_on):  # pragma: no cover - compil
     return n
 
 
-def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_noise, pol,
-                   n_noisy, d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i, out_on,
+def _events_kernel(diff, t_last, cand, n_cand, rec_c, noisy, t_noise, pol, n_noisy, rec_n,
+                   d_mid, tl_mid, t_a, t_end, refractory, off, out_t, out_i, out_on,
                    parts):  # fmt: skip  # pragma: no cover - compiled
     """Events of the listed pixels, in the numpy path's order (threshold pixels; then the
     noisy pixels' crossings before their noise event, the noise events, the crossings after).
@@ -577,13 +627,13 @@ def _events_kernel(diff, t_last, slope, th_on, th_off, cand, n_cand, noisy, t_no
                     n += 1
             if n > cap:
                 return n
-        lst, mm = (cand, n_cand) if mode == 0 else (noisy, n_noisy)
+        lst, mm, rec = (cand, n_cand, rec_c) if mode == 0 else (noisy, n_noisy, rec_n)
         per = (cap - n) // parts
         for j in prange(parts):
             counts[j] = _slice_events(
-                mode, j, parts, lst, mm, diff, t_last, slope, th_on, th_off, t_noise, d_mid,
-                tl_mid, d_fin, tl_fin, 0 if mode == 0 else n_cand, t_a, t_end, refractory, off,
-                out_t, out_i, out_on, n, per,
+                mode, j, parts, lst, mm, rec, t_noise, d_mid, tl_mid, d_fin, tl_fin,
+                0 if mode == 0 else n_cand, t_a, t_end, refractory, off, out_t, out_i, out_on,
+                n, per,
             )  # fmt: skip
         if counts.max() > per:  # a slice overflowed: ask for room for the largest everywhere
             return cap + parts * counts.max()
@@ -675,7 +725,9 @@ def _kernels() -> dict:
     # The kernels call the helpers (and prange) by their module names: bind the compiled ones.
     globals().update(_pow32=jit(_pow32), _levels=jit(_levels), _alpha=jit(_alpha),
                      _bounds=jit(_bounds), _compact=jit(_compact),
-                     _pixels_chunk=jit(_pixels_chunk), _exp32=jit(_exp32),
+                     _pixels_chunk=jit(_pixels_chunk), _pixels_arith=jit(_pixels_arith),
+                     _pixels_lists=jit(_pixels_lists),
+                     _exp32=jit(_exp32),
                      _exp32_one=jit(_exp32_one), _level_time=jit(_level_time),
                      _slice_events=jit(_slice_events),
                      _join=jit(_join),
@@ -740,6 +792,8 @@ class FastSignal:
         self.fire, self.spent = np.zeros(n, np.int64), np.zeros(n, np.int64)
         self.t_noise, self.pol = np.zeros(n, np.float64), np.zeros(n, np.bool_)
         self.d_mid, self.tl_mid = np.zeros(n, f32), np.zeros(n, np.float64)
+        # The listed pixels' diff, slope, last event, thresholds, per list slot (float64).
+        self.rec_c, self.rec_n = np.zeros((5, n)), np.zeros((5, n))
         self.changed = np.zeros(n, np.int64)
         self.held, self.alpha_h = False, np.zeros(n, f32)
         # x_on, x_band, exp(x_on), exp(x_band), exponent bits of the rates kernel.
@@ -858,7 +912,8 @@ class FastSignal:
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
             log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
-            consts[0], consts[1], t_a, float(t_end), float(p.refractory), parts,
+            em._theta_on, em._theta_off, self.rec_c, self.rec_n, consts[0], consts[1], t_a,
+            float(t_end), float(p.refractory), parts,
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn and carried as the numpy path does (ON, then
         # OFF; each less the hazard past its end in this step).
@@ -868,10 +923,9 @@ class FastSignal:
         )
         while True:
             n = k["events"](
-                em._diff, em._t_last, self.slope, em._theta_on, em._theta_off, self.cand,
-                n_cand, self.noisy, self.t_noise, self.pol, n_noisy, self.d_mid, self.tl_mid,
-                t_a, float(t_end), float(p.refractory), off, self.out_t, self.out_i, self.out_on,
-                parts,
+                em._diff, em._t_last, self.cand, n_cand, self.rec_c, self.noisy, self.t_noise,
+                self.pol, n_noisy, self.rec_n, self.d_mid, self.tl_mid, t_a, float(t_end),
+                float(p.refractory), off, self.out_t, self.out_i, self.out_on, parts,
             )  # fmt: skip
             if n <= self.out_t.size:
                 break
