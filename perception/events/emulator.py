@@ -507,8 +507,9 @@ class EventEmulator:
             budget = np.where(pol, self._budget_on[noisy], self._budget_off[noisy])
             t_noise = np.clip(t_end + budget / rate, starts, t_end)
         # A fresh budget for the spent ones, less the hazard already past the budget's end in
-        # this step (time rescaling from the noise event on, not from the step's end: a fresh
-        # budget from t_end lost ~r span / 2 of every pixel's noise, 7 % at 20 ms steps).
+        # this step (time rescaling from the noise event on, not from the step's end, which
+        # dropped the hazard between the event and the step's end: more noise lost the longer
+        # the step).
         self._budget_on[fire_on] += self.rng.standard_exponential(int(fire_on.sum()), dtype=f32)
         self._budget_off[spent_off] += self.rng.standard_exponential(
             int(spent_off.sum()), dtype=f32
