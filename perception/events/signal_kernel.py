@@ -827,9 +827,13 @@ class FastSignal:
         """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
         k = _kernels()
         mult = consts[2]
-        m = k["changed"](lam, self.lam_c, self.changed, self.values)
         # Every pixel in vectorised passes from 40 % changed: per changed pixel the listed
-        # kernel costs ~2.3x what the dense one costs per pixel (measured, one thread).
+        # kernel costs ~2.3x what the dense one costs per pixel (measured, one thread). Where
+        # every 64th pixel says most changed (a video frame, a moving wrist camera), without
+        # listing them first (a pass over every pixel, ~0.5 ms at VGA): the dense kernel's
+        # terms of an unchanged pixel are its cached ones, bit for bit (tested).
+        most = np.count_nonzero(lam[::64] != self.lam_c[::64]) >= 0.6 * lam[::64].size
+        m = lam.size if most else k["changed"](lam, self.lam_c, self.changed, self.values)
         if 5 * m >= 2 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.
             logs = np.log(lam, out=self.logs)
