@@ -412,11 +412,12 @@ class EventEmulator:
                "_c_off", "_hot_on", "_theta_min", "_leak")  # fmt: skip
     """Per-pixel sensor terms the signal path reads."""
 
-    def subset(self, pixels: np.ndarray) -> EventEmulator:
+    def _subset(self, pixels: np.ndarray) -> EventEmulator:
         """A compact emulator of the flat pixels ``pixels`` (ascending, (M,)) for signal-path
-        steps of their photocurrent (:meth:`_signal_raw`, flat (M,); event indices 0..M-1 in
-        the list): their sensor terms and present state copied, the noise draws shared (one
-        stream, the same order on either signal path). :meth:`absorb` writes its state back."""
+        steps of their photocurrent only (:meth:`_signal_raw`, flat (M,)): its event indices
+        are positions in ``pixels`` (not for images or event records, whose x / y it would
+        get wrong). Their sensor terms and present state copied, the noise draws shared (one
+        stream, the same order on either signal path); :meth:`_absorb` writes the state back."""
         from evgrasp.perception.events.signal_kernel import FastSignal
 
         sub = copy.copy(self)
@@ -427,8 +428,8 @@ class EventEmulator:
         sub._fast = None if self._fast is None else FastSignal(pixels.size, self.preset.pixel)
         return sub
 
-    def absorb(self, sub: EventEmulator, pixels: np.ndarray) -> None:
-        """Take the state of :meth:`subset` ``sub`` of ``pixels`` (stepped to this emulator's
+    def _absorb(self, sub: EventEmulator, pixels: np.ndarray) -> None:
+        """Take the state of :meth:`_subset` ``sub`` of ``pixels`` (stepped to this emulator's
         present time) back into those pixels."""
         if abs(sub.t - self.t) > 1e-12:
             raise EventError(f"the subset is at t={sub.t}, the emulator at t={self.t}")

@@ -832,7 +832,8 @@ class FastSignal:
         # every 64th pixel says most changed (a video frame, a moving wrist camera), without
         # listing them first (a pass over every pixel, ~0.5 ms at VGA): the dense kernel's
         # terms of an unchanged pixel are its cached ones, bit for bit (tested).
-        most = np.count_nonzero(lam[::64] != self.lam_c[::64]) >= 0.6 * lam[::64].size
+        sample = lam[::64]
+        most = np.count_nonzero(sample != self.lam_c[::64]) >= 0.6 * sample.size
         m = lam.size if most else k["changed"](lam, self.lam_c, self.changed, self.values)
         if 5 * m >= 2 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.

@@ -9,7 +9,7 @@ reached at ``static_s + k / fps`` [s]; before the first frame plays it is held s
 Between two frames the radiance is interpolated linearly (the photocurrent is affine in the
 image, so this is linear in photocurrent too) in equal sub-steps whose number is chosen from
 the change, per frame, by the worst pixel (:func:`ratio_limits`, :func:`substep_count`); only
-the pixels whose own change needs more than one take them (:func:`substep_pixels`), the
+the pixels whose own change needs more than one take them (:func:`frame_change_pixels`), the
 others step once per frame (a pan over a photo: ~0.03 % of the pixels), unless that is most
 of the frame:
 
@@ -378,17 +378,12 @@ def frame_change(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> tu
     return big, n
 
 
-def substep_pixels(lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """The pixels (flat, ascending) that need more than one sub-step between two frames'
-    photocurrents (flat (N,), > 0): those whose own :func:`substep_count` exceeds 1."""
-    return frame_change_pixels(lam_a, lam_b, limits)[2]
-
-
 def frame_change_pixels(
     lam_a: np.ndarray, lam_b: np.ndarray, limits: np.ndarray
 ) -> tuple[float, int, np.ndarray]:
-    """:func:`frame_change` and :func:`substep_pixels` together: one compiled pass where
-    numba is installed, the same float64 operations in numpy otherwise (the same result)."""
+    """:func:`frame_change` and the pixels (flat, ascending) that need more than one sub-step
+    (those whose own :func:`substep_count` exceeds 1): one compiled pass where numba is
+    installed, the same float64 operations in numpy otherwise (the same result)."""
     from evgrasp.perception.events import accel
 
     if accel.available():
@@ -500,11 +495,13 @@ def _local_substeps(emulator, lam_a, lam_b, t_b: float, n: int, local: np.ndarra
     """One frame interval with sub-steps where they are needed: every pixel in one step to
     ``lam_b`` at ``t_b``, except the pixels ``local`` (those whose own change needs more than
     one sub-step), which take the ``n`` sub-steps (their hazards held at ``lam_b``) on a
-    compact copy of their state (:meth:`~.emulator.EventEmulator.subset`). The interval's
+    compact copy of their state (:meth:`~.emulator.EventEmulator._subset`). The interval's
     events, sorted. (A pan over a photo: ~0.03 % of a VGA frame's pixels need sub-steps, yet
     the frame's worst pixel asked 2-4 of every pixel.)"""
     t_a = emulator.t
-    sub = emulator.subset(local)
+    sub = emulator._subset(local)
+    # The listed pixels step here too (dense kernels over the frame); their events and state
+    # from this step are replaced by the sub-steps' below.
     t, idx, on = emulator._signal_raw(lam_b, t_b)
     mine = np.zeros(lam_b.size, bool)
     mine[local] = True
@@ -514,9 +511,9 @@ def _local_substeps(emulator, lam_a, lam_b, t_b: float, n: int, local: np.ndarra
     with _HeldRates(sub) as held:
         held.hold(b, t_a + (t_b - t_a) / n)
         for lam, t_end in _substeps(a, b, t_a, t_b, n):
-            ts, js, ons = sub._signal_raw(np.ascontiguousarray(lam, np.float32), t_end)
+            ts, js, ons = sub._signal_raw(lam, t_end)
             parts.append((ts, local[js], ons))
-    emulator.absorb(sub, local)
+    emulator._absorb(sub, local)
     return emulator._to_events(*(np.concatenate([q[k] for q in parts]) for k in range(3)))
 
 
