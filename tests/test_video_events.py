@@ -156,6 +156,26 @@ def test_compiled_substeps_hold_the_hazards_as_the_numpy_path_does() -> None:
     assert np.mean(ref[:n] == got[:n]) >= 0.99
 
 
+def test_checked_frames_give_the_same_events_and_bad_frames_still_raise() -> None:
+    """``checked=True`` (PrintFrames output, not scanned again) gives the checked path's
+    events bit for bit; a frame that is not float32 is still validated."""
+    preset = small_preset()
+    rng = np.random.default_rng(8)
+    base = PrintFrames(64, 48)(texture(rng, 48, 64))
+    frames = [np.roll(base, 3 * k, axis=1) for k in range(6)]
+    runs = []
+    for checked in (False, True):
+        em = EventEmulator(preset, scene_lux=30.0, seed=2)
+        runs.append(np.concatenate(list(emulate_frames(em, iter(frames), 25.0, checked=checked))))
+    assert len(runs[0]) > 500
+    assert np.array_equal(runs[0], runs[1])
+    em = EventEmulator(preset, scene_lux=30.0, seed=2)
+    bad = base.astype(np.float64)
+    bad[3, 4] = np.nan
+    with pytest.raises(EventError, match="NaN"):
+        em.photocurrent(bad, checked=True)
+
+
 def test_moving_video_to_every_writer(tmp_path) -> None:
     """CLI: a folder of VGA frames (slow brightness ramp) to EVT 2 and HDF5: same events."""
     rng = np.random.default_rng(1)

@@ -81,6 +81,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
                 rule=getattr(args, "substep_rule", "deviation"),
                 stats=stats,
                 on_time=lambda t: bar.update(t - bar.done),
+                checked=True,  # PrintFrames: table values, finite and >= 0
             ):
                 counted["n"] += len(ev)
                 counted["on"] += int(np.count_nonzero(ev["p"]))

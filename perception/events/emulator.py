@@ -175,7 +175,7 @@ class EventEmulator:
         return self.preset.camera.k1 != 0 or self.preset.camera.k2 != 0
 
     # ----------------------------------------------------------------------------- inputs
-    def photocurrent(self, image: np.ndarray) -> np.ndarray:
+    def photocurrent(self, image: np.ndarray, *, checked: bool = False) -> np.ndarray:
         """Photocurrent [e-/s] per sensor pixel for a linear radiance image. Shape (H, W).
 
         ``image`` is at the sensor resolution or supersampled by an integer factor ``s``
@@ -185,19 +185,29 @@ class EventEmulator:
         sub-pixel phase of the distortion map and biases edges near the image border by up to
         ~0.1 px; calibration captures therefore render at ``s = 2``. An 8-bit render at the
         sensor size takes the compiled path where the emulator has one
-        (:mod:`.photocurrent_kernel`: the same bits).
+        (:mod:`.photocurrent_kernel`: the same bits). ``checked``: a float32 image known to
+        be finite and >= 0 (a video's table-decoded frames) is not scanned for that again (two
+        passes over the frame, ~8 % of a VGA video frame's emulation on one core).
         """
         lam = self._compiled_photocurrent(image)
-        return self._photocurrent(image) if lam is None else lam.reshape(self.shape).copy()
+        if lam is None:
+            return self._photocurrent(image, checked=checked)
+        return lam.reshape(self.shape).copy()
 
     def _compiled_photocurrent(self, image: np.ndarray) -> np.ndarray | None:
         """The compiled photocurrent of an 8-bit render (flat, a reused buffer: valid until
         the next call), or None where it does not apply."""
         return None if self._fast is None else self._fast.photocurrent(image)
 
-    def _photocurrent(self, image: np.ndarray) -> np.ndarray:
+    def _photocurrent(self, image: np.ndarray, checked: bool = False) -> np.ndarray:
         """:meth:`photocurrent` in numpy / OpenCV passes (the definition). Shape (H, W)."""
-        img = check_image(image, keep_uint8=True)
+        trusted = (
+            checked
+            and isinstance(image, np.ndarray)
+            and image.dtype == np.float32
+            and (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3))
+        )
+        img = image if trusted else check_image(image, keep_uint8=True)
         h, w = self.shape
         s = img.shape[0] // h
         if s < 1 or img.shape[:2] != (s * h, s * w):

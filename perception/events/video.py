@@ -527,6 +527,7 @@ def emulate_frames(
     rule: str = "deviation",
     stats: VideoStats | None = None,
     on_time: Callable[[float], None] | None = None,
+    checked: bool = False,
 ) -> Iterator[np.ndarray]:
     """Events of a video, as sorted chunks (an iterator; memory: one frame interval's events).
 
@@ -540,6 +541,8 @@ def emulate_frames(
         rule: ``change`` or ``deviation`` (:func:`ratio_limits`).
         stats: Filled in as the frames go by.
         on_time: Called with the emulated time [s] after each chunk (a progress bar).
+        checked: The frames are float32, finite and >= 0 by construction (:class:`PrintFrames`
+            output): not scanned for NaN / negative values again.
     """
     if not (math.isfinite(fps) and fps > 0):
         raise EventError(f"fps must be positive, got {fps}")
@@ -573,7 +576,7 @@ def emulate_frames(
     for k, frame in enumerate(it, start=1):
         stats.frames += 1
         t_frame = static_s + k / fps
-        lam = emulator.photocurrent(frame).ravel()
+        lam = emulator.photocurrent(frame, checked=checked).ravel()
         change, n, local = frame_change_pixels(prev_lam, lam, limits)
         if change <= STILL_LOG_CHANGE:
             stats.still_frames += 1
