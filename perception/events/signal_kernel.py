@@ -827,15 +827,17 @@ class FastSignal:
         """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
         k = _kernels()
         mult = consts[2]
-        # Every pixel in vectorised passes from 40 % changed: per changed pixel the listed
-        # kernel costs ~2.3x what the dense one costs per pixel (measured, one thread). Where
-        # every 64th pixel says most changed (a video frame, a moving wrist camera), without
-        # listing them first (a pass over every pixel, ~0.5 ms at VGA): the dense kernel's
-        # terms of an unchanged pixel are its cached ones, bit for bit (tested).
+        # Every pixel in vectorised passes from 15 % changed: the listed kernel gathers, and
+        # on the env's moving renders (VGA) it cost more than the dense one from ~10-15 %
+        # changed, on one thread and on two (dense ~1.8-2.8 ms; listed 2.1-2.5 ms at 10-15 %,
+        # 2.8-3.6 ms at 20 %, 3.7-5.3 ms at 30-40 %). Where every 64th pixel says 30 % or more
+        # changed (a video frame, a moving wrist camera), without listing them first (a pass
+        # over every pixel, ~0.3-0.5 ms at VGA): the dense kernel's terms of an unchanged
+        # pixel are its cached ones, bit for bit (tested).
         sample = lam[::64]
-        most = np.count_nonzero(sample != self.lam_c[::64]) >= 0.6 * sample.size
+        most = np.count_nonzero(sample != self.lam_c[::64]) >= 0.3 * sample.size
         m = lam.size if most else k["changed"](lam, self.lam_c, self.changed, self.values)
-        if 5 * m >= 2 * lam.size:
+        if 20 * m >= 3 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.
             logs = np.log(lam, out=self.logs)
             k["rates_dense"](
