@@ -33,8 +33,8 @@ class EventWindow:
     The window keeps its sums at the pooled size only; each step's events are kept as flat
     indices (to be taken out again when the step leaves the window: channel-pixel indices
     scattered through the pooling table by a compiled loop where numba is installed, else
-    bin indices), or, where that is smaller, as the step's counts per bin (a still step's
-    binned counts, a fast motion; numpy path).
+    bin indices), or, where that is smaller (more events than half the bins: a still step's
+    binned counts, a moving step at a binned size), as the step's counts per bin.
 
     Args:
         shape: Sensor shape (H, W).
@@ -65,10 +65,21 @@ class EventWindow:
 
     def add_flat(self, flat: np.ndarray, t_end: float) -> None:
         """Add a step's events given as flat channel-pixel indices ``c * H * W + y * W + x``
-        (``c`` = 0 ON, 1 OFF: :meth:`~evgrasp.perception.events.EventEmulator.step_pixels`)."""
+        (``c`` = 0 ON, 1 OFF: :meth:`~evgrasp.perception.events.EventEmulator.step_pixels`).
+        ``flat`` itself is not kept (a reused buffer may be passed)."""
         if self._compiled:
+            flat = np.asarray(flat)
+            if flat.size * 2 > self._sum.size:
+                # More events than half the bins (a moving step binned 4x4: ~4 events a bin):
+                # the step's counts, one scatter into a small array; they leave the window
+                # in one subtraction instead of a second scatter.
+                counts = np.zeros(self._sum.size, np.int32)
+                scatter_add(counts, flat, 1, self._table())
+                self._sum += counts
+                self._push(t_end, counts, True)
+                return
             # Kept as the step's flat indices; the pooling table is applied in the scatter.
-            flat = np.asarray(flat).astype(np.int32)
+            flat = flat.astype(np.int32)
             scatter_add(self._sum, flat, 1, self._table())
             self._push(t_end, flat, False)
             return

@@ -442,8 +442,10 @@ class TransparentCubeGraspEnv(gym.Env):
                 self.emulator.reset(self._radiance, t=t - self.config.control_dt)
                 self._binned_rates = None
             self._radiance = self._renderer.radiance(self.data, as_uint8=True)
-            # Counts only: the window needs no event list (no time sort, no event array).
-            self._window.add_flat(self.emulator.step_pixels(self._radiance, t), t)
+            # Counts only: the window needs no event list (no time sort, no event array), and
+            # keeps none of the kernel's buffer (its own counts or int32 copy).
+            flat = self.emulator.step_pixels(self._radiance, t, copy=False)
+            self._window.add_flat(flat, t)
             self._render_depth()
             self._qpos_seen = self.data.qpos.copy()
             return

@@ -102,12 +102,16 @@ def test_event_window_pools_and_forgets(compiled, f) -> None:
     h, w = 12, 16
     win = EventWindow((h, w), window_s=0.05, factor=f)
     win._compiled = compiled  # the numba scatter and the numpy add.at / bincount paths
-    steps = []
+    steps, kept_as = [], set()
     for k in range(1, 8):
-        # Up to ~3 events per bin: both of the numpy path's ways to keep a step.
-        flat = rng.integers(0, 2 * h * w, size=int(rng.integers(0, 1200)))
+        # Up to ~3 events per bin, or fewer events than half the bins: both ways to keep a
+        # step (its counts, its indices), on either path.
+        n = int(rng.integers(0, 1200)) if k % 2 else int(rng.integers(0, h * w // f**2))
+        flat = rng.integers(0, 2 * h * w, size=n)
         win.add_flat(flat, 0.02 * k)
+        kept_as.add(win._chunks[-1][2])
         steps.append(flat)
+    assert kept_as == {True, False}
     kept = np.concatenate(steps[-3:])  # steps ending within (t - 0.05, t]: the last three
     c, rest = np.divmod(kept, h * w)
     y, x = np.divmod(rest, w)

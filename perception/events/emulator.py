@@ -401,16 +401,19 @@ class EventEmulator:
             raise EventError(f"photocurrent has {flat.size} pixels, the sensor {self._diff.size}")
         return self._to_events(*self._signal_raw(flat, t_end))
 
-    def step_pixels(self, image: np.ndarray, t_end: float) -> np.ndarray:
+    def step_pixels(self, image: np.ndarray, t_end: float, copy: bool = True) -> np.ndarray:
         """As :meth:`step`, but each event only as its flat channel-pixel index ``c * H * W +
         y * W + x`` (``c`` = 0 ON, 1 OFF), in no particular order: what per-pixel counts need
-        (``np.bincount``), without the time sort or an event array. Shape (N,), int64."""
+        (``np.bincount``), without the time sort or an event array. Shape (N,), int64.
+        ``copy=False``: on the compiled path a view into the kernel's buffer, valid until the
+        next step (for a caller that counts the events at once)."""
         hw = self.shape[0] * self.shape[1]
         lam = self._step_input(image, t_end)
         if lam is None:
             return np.zeros(0, dtype=np.int64)
         if self._fast is not None:  # the kernel writes OFF events at index + H * W
-            return self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end, hw)[1].copy()
+            idx = self._fast.run(self, np.ascontiguousarray(lam, np.float32), t_end, hw)[1]
+            return idx.copy() if copy else idx
         _, idx, on = self._signal_numpy(lam, t_end)
         flat = np.where(on, 0, hw)
         flat += idx
