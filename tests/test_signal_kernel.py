@@ -121,6 +121,40 @@ def test_event_window_pools_and_forgets(compiled, f) -> None:
     assert win.counts().dtype == np.uint16
 
 
+@pytest.mark.parametrize("name", ["evk1-vga", "prophesee-hd"])  # beta != 1; order 2
+def test_terms_in_the_pixels_kernel_give_the_dense_kernels_events(name, monkeypatch) -> None:
+    """A step where most pixels changed computes their terms inside the pixels kernel, block
+    by block: the same events, bit for bit, as the dense rates kernel run first, on one
+    thread and on two (slices and blocks that do not line up)."""
+    import numba
+
+    from evgrasp.perception.events import signal_kernel as sk
+
+    preset = _preset(name, 200, 150)  # 30,000 pixels: blocks of 4096 end inside a slice
+    frames = _frames(200, 150, 5)
+    calls = []
+    cache = sk.FastSignal._cache
+
+    def spy(self, em, lam, consts, parts, defer=False):
+        calls.append(cache(self, em, lam, consts, parts, defer))
+        return calls[-1]
+
+    monkeypatch.setattr(sk.FastSignal, "_cache", spy)
+    with sk.kernel_threads(1):
+        fused = _run(preset, frames, fast=True)
+    assert len(calls) == 4 and all(calls)  # every step's terms in the pixels kernel
+    monkeypatch.setattr(sk.FastSignal, "_cache", lambda self, em, lam, c, parts, defer=False:
+                        cache(self, em, lam, c, parts, False))  # fmt: skip
+    separate = _run(preset, frames, fast=True)
+    assert sum(len(e) for e in fused) > 5000
+    for a, b in zip(fused, separate, strict=True):
+        assert np.array_equal(a, b)
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    monkeypatch.setattr(sk.FastSignal, "_cache", cache)
+    for a, b in zip(_run(preset, frames, fast=True), separate, strict=True):  # two threads
+        assert np.array_equal(a, b)
+
+
 def test_parallel_kernels_give_the_serial_kernels_events() -> None:
     """The kernels split the pixels into one slice per thread and join the lists in order:
     one thread and two give the same events, in the same order, bit for bit (slices that

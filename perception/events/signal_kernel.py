@@ -169,15 +169,17 @@ def _rates_dense_kernel(lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     saturated suppression ratios on a list of their own."""
     for j in prange(parts):
         lo, hi = _bounds(lam.size, parts, j)
-        _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
-                    hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band,
-                    e_on, e_band, bits)  # fmt: skip
+        _rates_span(lo, hi, 0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
+                    c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on,
+                    x_band, e_on, e_band, bits)  # fmt: skip
 
 
-def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
+def _rates_span(lo, hi, s0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
                 hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band, e_on,
                 e_band, bits):  # fmt: skip  # pragma: no cover - compiled
-    """Pixels ``lo:hi`` of :func:`_rates_dense_kernel`. Each loop touches few arrays: LLVM
+    """Pixels ``lo:hi`` of :func:`_rates_dense_kernel`, the scratch arrays (``x_on`` ..
+    ``bits``) from their slot ``lo - s0`` (0: full-size scratch; ``lo``: a block's own
+    scratch of :data:`PIXEL_BLOCK` slots). Each loop touches few arrays: LLVM
     vectorises a loop only when it can check that its arrays do not overlap, and gives up
     beyond about eight (one loop over all of them measured 3x slower). ``roff_c`` holds the
     diffusion ``D`` and ``e_on`` the bright-light factor, then the suppression, in between."""
@@ -191,8 +193,9 @@ def _rates_span(lo, hi, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     gain, leak_dark, leak_photo = gain[lo:hi], leak_dark[lo:hi], leak_photo[lo:hi]
     c_on, c_off, hot, lam_c = c_on[lo:hi], c_off[lo:hi], hot[lo:hi], lam_c[lo:hi]
     log_c, ron_c, roff_c, lth_c = log_c[lo:hi], ron_c[lo:hi], roff_c[lo:hi], lth_c[lo:hi]
-    alpha_c, x_on, x_band, e_on = alpha_c[lo:hi], x_on[lo:hi], x_band[lo:hi], e_on[lo:hi]
-    e_band, bits = e_band[lo:hi], bits[lo:hi]
+    a, b = lo - s0, hi - s0
+    alpha_c, x_on, x_band, e_on = alpha_c[lo:hi], x_on[a:b], x_band[a:b], e_on[a:b]
+    e_band, bits = e_band[a:b], bits[a:b]
     n = hi - lo
     if closed:
         for i in range(n):
@@ -363,11 +366,15 @@ crossings kernel read cached values."""
 
 def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
                   roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on,
-                  th_off, rec_c, rec_n, span, inv_span, t_a, t_end,
-                  refractory):  # fmt: skip  # pragma: no cover - compiled
+                  th_off, rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, lam,
+                  logs, gain, leak_dark, leak_photo, c_on, c_off, hot, lam_c,
+                  consts):  # fmt: skip  # pragma: no cover - compiled
     """Per-pixel update of pixels ``lo:hi`` from the cached terms: photoreceptor step, noise
     budgets, leak drift; lists the pixels that can fire, from slot ``lo`` of each list.
-    Returns (n_cand, n_noisy, n_fire, n_spent).
+    Returns (n_cand, n_noisy, n_fire, n_spent). ``dense``: each block's terms are first
+    computed into the caches by :func:`_rates_span` (every pixel's, from photocurrent
+    ``lam`` and its log ``logs``), on scratch of the block's own, so that the update reads
+    them while they are in cache (the same bits as :func:`_rates_dense_kernel` before).
 
     Block by block (:data:`PIXEL_BLOCK`), two passes: the arithmetic of every pixel as selects
     (a loop that vectorises; ``kind``: 0 quiet, 1 threshold candidate, 2 noisy), then the
@@ -376,8 +383,16 @@ def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
     the crossings kernel reads them in order instead of gathering. ``slope`` is written for
     every pixel."""
     n_cand = n_noisy = n_fire = n_spent = lo
+    f32 = np.float32
+    nb = PIXEL_BLOCK if dense else 0
+    x_on, x_band, bits = np.empty(nb, f32), np.empty(nb, f32), np.empty(nb, np.int32)
+    e_on, e_band = np.empty(nb, f32), np.empty(nb, f32)
     for b0 in range(lo, hi, PIXEL_BLOCK):
         b1 = min(b0 + PIXEL_BLOCK, hi)
+        if dense:
+            _rates_span(b0, b1, b0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
+                        c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on,
+                        x_band, e_on, e_band, bits)  # fmt: skip
         _pixels_arith(b0, b1, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
                       roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
                       refractory)  # fmt: skip
@@ -487,8 +502,9 @@ def _compact(buf, lo, m, dest):  # pragma: no cover - compiled
 
 def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
                    lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off,
-                   rec_c, rec_n, span, inv_span, t_a, t_end, refractory,
-                   parts):  # fmt: skip  # pragma: no cover - compiled
+                   rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, lam, logs, gain,
+                   leak_dark, leak_photo, c_on, c_off, hot, lam_c,
+                   consts, parts):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_pixels_chunk` over all pixels in ``parts`` contiguous slices (in parallel),
     the lists joined in pixel order: the serial loop's lists exactly. Returns (n_cand,
     n_noisy, n_fire, n_spent)."""
@@ -499,7 +515,8 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
         counts[j, 0], counts[j, 1], counts[j, 2], counts[j, 3] = _pixels_chunk(
             lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
             lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off, rec_c,
-            rec_n, span, inv_span, t_a, t_end, refractory,
+            rec_n, span, inv_span, t_a, t_end, refractory, dense, lam, logs, gain, leak_dark,
+            leak_photo, c_on, c_off, hot, lam_c, consts,
         )  # fmt: skip
     tot = np.zeros(4, np.int64)
     for j in range(parts):
@@ -823,8 +840,12 @@ class FastSignal:
         return np.array((span, 1.0 / span, mult, *self._static, em._has_photo_leak,
                          self._closed, math.log(self.p.noise_corner)), np.float32)  # fmt: skip
 
-    def _cache(self, em, lam: np.ndarray, consts: np.ndarray, parts: int) -> None:
-        """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels)."""
+    def _cache(self, em, lam: np.ndarray, consts: np.ndarray, parts: int,
+               defer: bool = False) -> bool:  # fmt: skip
+        """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels).
+        ``defer``: where every pixel's terms are due (most changed), only their log level is
+        taken (into ``self.logs``) and True returned: the pixels kernel computes the terms
+        block by block (``dense``); False where the caches are up to date."""
         k = _kernels()
         mult = consts[2]
         # Every pixel in vectorised passes from 15 % changed: the listed kernel gathers, and
@@ -840,13 +861,15 @@ class FastSignal:
         if 20 * m >= 3 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.
             logs = np.log(lam, out=self.logs)
+            self.mult = mult
+            if defer:
+                return True
             k["rates_dense"](
                 lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
                 em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
                 self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
             )  # fmt: skip
-            self.mult = mult
-            return
+            return False
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             z, bits = self._scratch[3], self._scratch[4]
             k["alpha"](lam, self.alpha_c, z, bits, consts[3], consts[4], mult, parts)
@@ -857,6 +880,7 @@ class FastSignal:
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
         )  # fmt: skip
+        return False
 
     def warm(self, em) -> None:
         """Compile (or load from numba's cache) both rates kernels now, not inside a timed
@@ -908,19 +932,23 @@ class FastSignal:
         consts = self._consts(em, t_end)
         parts = _threads()
         log_src, alpha_src = self.log_c, self.alpha_c
+        dense = False
         if self.held:  # this step's log level and photoreceptor step; the held hazards
             log_src = np.log(lam, out=self.values)
             alpha_src = self.alpha_h
             z, bits = self._scratch[3], self._scratch[4]
             k["alpha"](lam, alpha_src, z, bits, consts[3], consts[4], consts[2], parts)
         else:
-            self._cache(em, lam, consts, parts)
+            # Most pixels changed: their terms in the pixels kernel, a block at a time, read
+            # while in cache (one pass fewer over a dozen arrays; ~10 % of a VGA step).
+            dense = self._cache(em, lam, consts, parts, defer=True)
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
             log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
             em._theta_on, em._theta_off, self.rec_c, self.rec_n, consts[0], consts[1], t_a,
-            float(t_end), float(p.refractory), parts,
+            float(t_end), float(p.refractory), dense, lam, self.logs, em._gain, em._leak_dark,
+            em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, consts, parts,
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn and carried as the numpy path does (ON, then
         # OFF; each less the hazard past its end in this step).
