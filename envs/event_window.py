@@ -129,8 +129,14 @@ class EventWindow:
 
     def counts(self) -> np.ndarray:
         """ON and OFF counts, shape (2, H / factor, W / factor), uint16 (saturating)."""
-        c = np.empty(self._sum.size, np.uint16)  # fresh: observations are not shared
-        np.minimum(self._sum, np.iinfo(np.uint16).max, out=c, casting="unsafe")
+        top = np.iinfo(np.uint16).max
+        # Fresh: observations are not shared. A plain cast where nothing saturates (a max and
+        # a cast vectorise; the clipped cast does not: 0.08 against 0.33 ms at 640 x 480).
+        if self._sum.max(initial=0) <= top:
+            c = self._sum.astype(np.uint16)
+        else:
+            c = np.empty(self._sum.size, np.uint16)
+            np.minimum(self._sum, top, out=c, casting="unsafe")
         return c.reshape(2, *self._pooled)
 
 

@@ -121,6 +121,17 @@ def test_event_window_pools_and_forgets(compiled, f) -> None:
     assert win.counts().dtype == np.uint16
 
 
+@pytest.mark.parametrize("compiled", [False, True])
+def test_event_window_counts_saturate_at_the_uint16_top(compiled) -> None:
+    win = EventWindow((4, 4), window_s=1.0)
+    win._compiled = compiled
+    win.add_flat(np.full(70_000, 5), 0.1)  # one pixel's ON count past 65535
+    win.add_flat(np.array([6, 6, 20]), 0.2)
+    c = win.counts()
+    assert c.dtype == np.uint16
+    assert c[0, 1, 1] == 65535 and c[0, 1, 2] == 2 and c[1, 1, 0] == 1 and c.sum() == 65538
+
+
 @pytest.mark.parametrize("name", ["evk1-vga", "prophesee-hd"])  # beta != 1; order 2
 def test_terms_in_the_pixels_kernel_give_the_dense_kernels_events(name, monkeypatch) -> None:
     """A step where most pixels changed computes their terms inside the pixels kernel, block
