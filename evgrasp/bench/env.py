@@ -10,12 +10,15 @@ step (render, emulator, window, the rest); sync vs async vector envs; and what t
 deliver over one on compute-bound work (the ceiling of a two-worker speedup). Env and bare
 steps run in plain loops (blocks); each bare block replays the physics states the env's block
 started its steps from (the arm where the env's renders saw it) right after it; the ratio is
-that of the paired sums.
+that of the paired sums. The batched events vector env runs beside the sync one in
+interleaved blocks, with the cores the sync one keeps busy (a single env already renders on
+llvmpipe's threads and emulates on numba's): the ceiling of what two workers can add.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import gymnasium as gym
@@ -182,14 +185,18 @@ def _moving_events(env, n: int, blocks: int) -> dict:
     return out
 
 
-def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "state") -> float:
+def _make_vec(mode: str, n_envs: int, obs_mode: str):
     # Workers are spawned, not forked: a fork of a process that already rendered (EGL / Mesa
     # threads) can deadlock in the child.
     kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
     if mode == "batched":  # evgrasp's BatchedVectorEnv: 2 workers, n_envs / 2 each
         mode, kwargs = "vector_entry_point", {"workers": 2}
-    envs = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode=obs_mode,
+    return gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode=mode, obs_mode=obs_mode,
                         **kwargs)  # fmt: skip
+
+
+def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "state") -> float:
+    envs = _make_vec(mode, n_envs, obs_mode)
     try:
         envs.reset(seed=0)
         actions = _actions(steps * n_envs).reshape(steps, n_envs, 7)
@@ -200,6 +207,42 @@ def _vector_steps_per_s(mode: str, n_envs: int, steps: int, obs_mode: str = "sta
         return steps * n_envs / (time.perf_counter() - t0)
     finally:
         envs.close()
+
+
+def _cpu_s() -> float:
+    """CPU time [s] of this process so far, all its threads (user + system)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _events_vector_paired(n_envs: int, steps: int, blocks: int) -> dict:
+    """Events mode, sync against batched (2 workers), both alive, in ``blocks`` interleaved
+    blocks of ``steps`` steps (the machine's speed drifts by up to 2x within minutes: blocks
+    side by side see nearly the same machine). Returns env-steps/s of each over all blocks,
+    the ratio of the paired sums, and the cores the sync env kept busy (its process's CPU
+    time over wall time: a single env already renders and emulates on several threads)."""
+    envs = {k: _make_vec(k, n_envs, "events") for k in ("sync", "batched")}
+    try:
+        acts = _actions(steps * blocks * n_envs + n_envs, seed=1).reshape(-1, n_envs, 7)
+        for e in envs.values():
+            e.reset(seed=0)
+            e.step(acts[-1])  # workers load the compiled kernels
+        wall = dict.fromkeys(envs, 0.0)
+        cpu = 0.0
+        for b in range(blocks):
+            for k, e in envs.items():
+                c0, t0 = _cpu_s(), time.perf_counter()
+                for a in acts[b * steps : (b + 1) * steps]:
+                    e.step(a)
+                wall[k] += time.perf_counter() - t0
+                if k == "sync":
+                    cpu += _cpu_s() - c0
+    finally:
+        for e in envs.values():
+            e.close()
+    n = steps * blocks * n_envs
+    return {"sync": n / wall["sync"], "batched": n / wall["batched"],
+            "ratio": wall["sync"] / wall["batched"], "sync_cores": cpu / wall["sync"]}  # fmt: skip
 
 
 def _machine_parallelism(total: int = 40_000_000, repeat: int = 3) -> float | None:
@@ -316,10 +359,17 @@ def bench_env(args: argparse.Namespace) -> dict:
                events_async_speedup_2_workers=asyn / sync)  # fmt: skip
     log(f"bench: events 2 envs sync {sync:.1f} steps/s, async {asyn:.1f} ({asyn / sync:.2f}x)")
     k = sizes[0]
-    sync = _vector_steps_per_s("sync", k, n_ev, "events")
-    batched = _vector_steps_per_s("batched", k, n_ev, "events")
-    out[f"events_vector_sync_{k}_steps_per_s"] = sync
-    out[f"events_vector_batched_{k}_steps_per_s"] = batched
-    out["events_batched_speedup_2_workers"] = batched / sync
-    log(f"bench: events {k} envs sync {sync:.1f}, batched {batched:.1f} ({batched / sync:.2f}x)")
+    ev = _events_vector_paired(k, max(2, n_ev // 4), 2 * args.repeat)
+    out[f"events_vector_sync_{k}_steps_per_s"] = ev["sync"]
+    out[f"events_vector_batched_{k}_steps_per_s"] = ev["batched"]
+    out["events_batched_speedup_2_workers"] = ev["ratio"]
+    # What two workers can add at most if a step costs the same CPU time in either: the
+    # machine's two-thread throughput over the cores one sync env keeps busy already.
+    out[f"events_vector_sync_{k}_cores_used"] = ev["sync_cores"]
+    two = out["machine_two_thread_speedup"]
+    ceiling = two / ev["sync_cores"] if two else None
+    out["events_batched_ceiling_2_workers"] = ceiling
+    log(f"bench: events {k} envs sync {ev['sync']:.1f}, batched {ev['batched']:.1f} "
+        f"({ev['ratio']:.2f}x, interleaved); sync kept {ev['sync_cores']:.2f} cores busy, "
+        f"so two workers can add at most ~{ceiling or float('nan'):.2f}x")  # fmt: skip
     return out
