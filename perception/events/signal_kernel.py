@@ -32,11 +32,13 @@ so the thread count does not change the events (tested bit for bit).
 Per step: the photocurrent of an 8-bit render comes from :mod:`.photocurrent_kernel` (the
 numpy path's bits); :func:`_changed_kernel` lists the pixels whose photocurrent changed; numpy
 takes their log (the same bits); :func:`_rates_kernel` computes their hazards and leak drift
-into the caches (:func:`_rates_dense_kernel`, the same bits in vectorised passes over every
-pixel, where most changed); :func:`_pixels_kernel` runs over every pixel (photoreceptor step, noise
-budgets, leak drift) and lists the pixels that can fire (threshold pending or reached, or a
-noise budget spent); :func:`_events_kernel` runs over those only: threshold crossings with
-the refractory period, the noise events, and writes the events.
+into the caches (where most changed, every pixel's, in vectorised passes: inside
+:func:`_pixels_kernel` a block at a time during a step, :func:`_rates_dense_kernel` for a
+video frame's held hazards; the same bits); :func:`_pixels_kernel` runs over every pixel
+(photoreceptor step, noise budgets, leak drift) and lists the pixels that can fire
+(threshold pending or reached, or a noise budget spent); :func:`_events_kernel` runs over
+those only: threshold crossings with the refractory period, the noise events, and writes the
+events.
 """
 
 from __future__ import annotations
