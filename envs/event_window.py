@@ -33,8 +33,9 @@ class EventWindow:
     The window keeps its sums at the pooled size only; each step's events are kept as flat
     indices (to be taken out again when the step leaves the window: channel-pixel indices
     scattered through the pooling table by a compiled loop where numba is installed, else
-    bin indices), or, where that is smaller (more events than half the bins: a still step's
-    binned counts, a moving step at a binned size), as the step's counts per bin.
+    bin indices), or as the step's counts per bin: a still step's binned counts, and where a
+    step has more events than bins (a moving step at a binned size; numpy path: more than half
+    the bins, where a ``bincount`` beats ``np.add.at``).
 
     Args:
         shape: Sensor shape (H, W).
@@ -69,10 +70,10 @@ class EventWindow:
         ``flat`` itself is not kept (a reused buffer may be passed)."""
         if self._compiled:
             flat = np.asarray(flat)
-            if flat.size * 2 > self._sum.size:
-                # More events than half the bins (a moving step binned 4x4: ~4 events a bin):
-                # the step's counts, one scatter into a small array; they leave the window
-                # in one subtraction instead of a second scatter.
+            if flat.size > self._sum.size:
+                # More events than bins (a moving step binned 4x4: ~4 events a bin): the
+                # step's counts (no larger than its indices), one scatter into a small array;
+                # they leave the window in one subtraction instead of a second scatter.
                 counts = np.zeros(self._sum.size, np.int32)
                 scatter_add(counts, flat, 1, self._table())
                 self._sum += counts
