@@ -166,6 +166,46 @@ def test_terms_in_the_pixels_kernel_give_the_dense_kernels_events(name, monkeypa
         assert np.array_equal(a, b)
 
 
+def test_terms_kept_in_blocks_only_are_recomputed_before_a_listed_step(monkeypatch) -> None:
+    """A step where most pixels changed keeps their terms in its blocks only; the next step
+    with few changes must then compute every pixel's (into the caches) before a later one
+    lists the changed pixels: the events equal those of the dense kernel run first, bit for
+    bit, over big change, small change, small change, big change."""
+    from evgrasp.perception.events import signal_kernel as sk
+
+    preset = _preset("evk1-vga", 160, 120)
+    big = _frames(160, 120, 3)
+    rng = np.random.default_rng(3)
+
+    def touched(img):  # ~2 % of the pixels one level brighter
+        out = img.copy()
+        sel = rng.random(img.shape[:2]) < 0.02
+        out[sel] = np.minimum(out[sel].astype(np.int16) + 6, 255).astype(np.uint8)
+        return out
+
+    f2 = touched(big[1])
+    f3 = touched(f2)
+    frames = [big[0], big[1], f2, f3, big[2]]
+    cache = sk.FastSignal._cache
+    routes = []
+
+    def spy(self, em, lam, consts, parts, defer=False):
+        dense = cache(self, em, lam, consts, parts, defer)
+        routes.append((dense, self.keep if dense else None))
+        return dense
+
+    monkeypatch.setattr(sk.FastSignal, "_cache", spy)
+    got = _run(preset, frames, fast=True)
+    # Kept in blocks only; every pixel's again (into the caches); listed; blocks only.
+    assert routes == [(True, False), (True, True), (False, None), (True, False)]
+    monkeypatch.setattr(sk.FastSignal, "_cache", lambda self, em, lam, c, parts, defer=False:
+                        cache(self, em, lam, c, parts, False))  # fmt: skip
+    ref = _run(preset, frames, fast=True)
+    assert sum(len(e) for e in ref) > 2000
+    for a, b in zip(got, ref, strict=True):
+        assert np.array_equal(a, b)
+
+
 def test_parallel_kernels_give_the_serial_kernels_events() -> None:
     """The kernels split the pixels into one slice per thread and join the lists in order:
     one thread and two give the same events, in the same order, bit for bit (slices that

@@ -171,17 +171,18 @@ def _rates_dense_kernel(lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c
     saturated suppression ratios on a list of their own."""
     for j in prange(parts):
         lo, hi = _bounds(lam.size, parts, j)
-        _rates_span(lo, hi, 0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
-                    c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on,
+        _rates_span(lo, hi, 0, 0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo,
+                    c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on,
                     x_band, e_on, e_band, bits)  # fmt: skip
 
 
-def _rates_span(lo, hi, s0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on, c_off,
-                hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band, e_on,
-                e_band, bits):  # fmt: skip  # pragma: no cover - compiled
+def _rates_span(lo, hi, s0, c0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
+                c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on, x_band,
+                e_on, e_band, bits):  # fmt: skip  # pragma: no cover - compiled
     """Pixels ``lo:hi`` of :func:`_rates_dense_kernel`, the scratch arrays (``x_on`` ..
-    ``bits``) from their slot ``lo - s0`` (0: full-size scratch; ``lo``: a block's own
-    scratch of :data:`PIXEL_BLOCK` slots). Each loop touches few arrays: LLVM
+    ``bits``) from their slot ``lo - s0`` and the terms (``log_c``, ``ron_c``, ``roff_c``,
+    ``lth_c``, ``alpha_c``) from slot ``lo - c0`` (0: full-size arrays; ``lo``: a block's
+    own, of :data:`PIXEL_BLOCK` slots); ``lam_c`` full-size. Each loop touches few arrays: LLVM
     vectorises a loop only when it can check that its arrays do not overlap, and gives up
     beyond about eight (one loop over all of them measured 3x slower). ``roff_c`` holds the
     diffusion ``D`` and ``e_on`` the bright-light factor, then the suppression, in between."""
@@ -194,9 +195,10 @@ def _rates_span(lo, hi, s0, lam, logs, th_on, th_off, gain, leak_dark, leak_phot
     lam, logs, th_on, th_off = lam[lo:hi], logs[lo:hi], th_on[lo:hi], th_off[lo:hi]
     gain, leak_dark, leak_photo = gain[lo:hi], leak_dark[lo:hi], leak_photo[lo:hi]
     c_on, c_off, hot, lam_c = c_on[lo:hi], c_off[lo:hi], hot[lo:hi], lam_c[lo:hi]
-    log_c, ron_c, roff_c, lth_c = log_c[lo:hi], ron_c[lo:hi], roff_c[lo:hi], lth_c[lo:hi]
+    c, d = lo - c0, hi - c0
+    log_c, ron_c, roff_c, lth_c = log_c[c:d], ron_c[c:d], roff_c[c:d], lth_c[c:d]
     a, b = lo - s0, hi - s0
-    alpha_c, x_on, x_band, e_on = alpha_c[lo:hi], x_on[a:b], x_band[a:b], e_on[a:b]
+    alpha_c, x_on, x_band, e_on = alpha_c[c:d], x_on[a:b], x_band[a:b], e_on[a:b]
     e_band, bits = e_band[a:b], bits[a:b]
     n = hi - lo
     if closed:
@@ -368,15 +370,17 @@ crossings kernel read cached values."""
 
 def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
                   roff_c, lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on,
-                  th_off, rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, lam,
-                  logs, gain, leak_dark, leak_photo, c_on, c_off, hot, lam_c,
+                  th_off, rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, keep,
+                  lam, logs, gain, leak_dark, leak_photo, c_on, c_off, hot, lam_c,
                   consts):  # fmt: skip  # pragma: no cover - compiled
     """Per-pixel update of pixels ``lo:hi`` from the cached terms: photoreceptor step, noise
     budgets, leak drift; lists the pixels that can fire, from slot ``lo`` of each list.
     Returns (n_cand, n_noisy, n_fire, n_spent). ``dense``: each block's terms are first
-    computed into the caches by :func:`_rates_span` (every pixel's, from photocurrent
-    ``lam`` and its log ``logs``), on scratch of the block's own, so that the update reads
-    them while they are in cache (the same bits as :func:`_rates_dense_kernel` before).
+    computed by :func:`_rates_span` (every pixel's, from photocurrent ``lam`` and its log
+    ``logs``), on scratch of the block's own, so that the update reads them while they are in
+    cache (the same bits as :func:`_rates_dense_kernel` before): into the caches if ``keep``,
+    else into arrays of the block's own (``lam_c`` is written either way), which spares a
+    step whose next one needs every pixel's terms anyway the writes of five full arrays.
 
     Block by block (:data:`PIXEL_BLOCK`), two passes: the arithmetic of every pixel as selects
     (a loop that vectorises; ``kind``: 0 quiet, 1 threshold candidate, 2 noisy), then the
@@ -389,33 +393,40 @@ def _pixels_chunk(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
     nb = PIXEL_BLOCK if dense else 0
     x_on, x_band, bits = np.empty(nb, f32), np.empty(nb, f32), np.empty(nb, np.int32)
     e_on, e_band = np.empty(nb, f32), np.empty(nb, f32)
+    own = dense and not keep
+    if own:
+        log_c, alpha_c, ron_c = np.empty(nb, f32), np.empty(nb, f32), np.empty(nb, f32)
+        roff_c, lth_c = np.empty(nb, f32), np.empty(nb, f32)
     for b0 in range(lo, hi, PIXEL_BLOCK):
         b1 = min(b0 + PIXEL_BLOCK, hi)
+        c0 = b0 if own else 0
         if dense:
-            _rates_span(b0, b1, b0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo, c_on,
-                        c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts, x_on,
-                        x_band, e_on, e_band, bits)  # fmt: skip
-        _pixels_arith(b0, b1, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
-                      roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
+            _rates_span(b0, b1, b0, c0, lam, logs, th_on, th_off, gain, leak_dark, leak_photo,
+                        c_on, c_off, hot, lam_c, log_c, ron_c, roff_c, lth_c, alpha_c, consts,
+                        x_on, x_band, e_on, e_band, bits)  # fmt: skip
+        _pixels_arith(b0, b1, c0, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c,
+                      ron_c, roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
                       refractory)  # fmt: skip
         n_cand, n_noisy, n_fire, n_spent = _pixels_lists(
-            b0, b1, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy, t_noise, pol,
-            fire, spent, kind, th_on, th_off, rec_c, rec_n, t_a, t_end, refractory, n_cand,
+            b0, b1, c0, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy, t_noise,
+            pol, fire, spent, kind, th_on, th_off, rec_c, rec_n, t_a, t_end, refractory, n_cand,
             n_noisy, n_fire, n_spent,
         )  # fmt: skip
     return n_cand - lo, n_noisy - lo, n_fire - lo, n_spent - lo
 
 
-def _pixels_arith(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
+def _pixels_arith(lo, hi, c0, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c,
                   roff_c, lth_c, slope, kind, span, inv_span, t_a, t_end,
                   refractory):  # fmt: skip  # pragma: no cover - compiled
-    """The first pass of :func:`_pixels_chunk` over pixels ``lo:hi``."""
+    """The first pass of :func:`_pixels_chunk` over pixels ``lo:hi``; the terms (``log_c``,
+    ``alpha_c``, ``ron_c``, ``roff_c``, ``lth_c``) from their slot ``lo - c0``."""
     zero = np.float32(0.0)
     t_recent = t_a - refractory
     # Slices from 0 (see _exp32: a signed lo would stop vectorisation).
     lv, df, tls, bo, bf = level[lo:hi], diff[lo:hi], t_last[lo:hi], b_on[lo:hi], b_off[lo:hi]
-    thm, lg, al, ro, rf = th_min[lo:hi], log_c[lo:hi], alpha_c[lo:hi], ron_c[lo:hi], roff_c[lo:hi]
-    lt, sp, kd = lth_c[lo:hi], slope[lo:hi], kind[lo:hi]
+    c, d = lo - c0, hi - c0
+    thm, lg, al, ro, rf = th_min[lo:hi], log_c[c:d], alpha_c[c:d], ron_c[c:d], roff_c[c:d]
+    lt, sp, kd = lth_c[c:d], slope[lo:hi], kind[lo:hi]
     n = hi - lo
     for i in range(n):
         ron, roff = ro[i], rf[i]
@@ -442,12 +453,13 @@ def _pixels_arith(lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha
         df[i] = d1 if k == 0 else d0
 
 
-def _pixels_lists(lo, hi, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy,
+def _pixels_lists(lo, hi, c0, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand, noisy,
                   t_noise, pol, fire, spent, kind, th_on, th_off, rec_c, rec_n, t_a, t_end,
                   refractory, n_cand, n_noisy, n_fire,
                   n_spent):  # fmt: skip  # pragma: no cover - compiled
     """The list pass of :func:`_pixels_chunk` over pixels ``lo:hi``, appending to the lists
-    at the given counts; returns the new counts."""
+    at the given counts (``ron_c`` / ``roff_c`` from their slot ``lo - c0``); returns the new
+    counts."""
     zero = np.float32(0.0)
     t_recent = t_a - refractory
     for g in range(lo, hi):
@@ -467,8 +479,8 @@ def _pixels_lists(lo, hi, diff, t_last, b_on, b_off, ron_c, roff_c, slope, cand,
         tl = t_last[g]
         start = min(tl + refractory, t_end) if tl > t_recent else t_a
         # Both budgets spent: the earlier fires, the other stays spent (it fires next step).
-        t_on = t_end + np.float64(b1) / np.float64(ron_c[g]) if b1 <= zero else np.inf
-        t_off = t_end + np.float64(b2) / np.float64(roff_c[g]) if b2 <= zero else np.inf
+        t_on = t_end + np.float64(b1) / np.float64(ron_c[g - c0]) if b1 <= zero else np.inf
+        t_off = t_end + np.float64(b2) / np.float64(roff_c[g - c0]) if b2 <= zero else np.inf
         on = b1 <= zero and (b2 > zero or t_on <= t_off)
         if on:
             fire[n_fire] = g
@@ -504,8 +516,8 @@ def _compact(buf, lo, m, dest):  # pragma: no cover - compiled
 
 def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
                    lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off,
-                   rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, lam, logs, gain,
-                   leak_dark, leak_photo, c_on, c_off, hot, lam_c,
+                   rec_c, rec_n, span, inv_span, t_a, t_end, refractory, dense, keep, lam, logs,
+                   gain, leak_dark, leak_photo, c_on, c_off, hot, lam_c,
                    consts, parts):  # fmt: skip  # pragma: no cover - compiled
     """:func:`_pixels_chunk` over all pixels in ``parts`` contiguous slices (in parallel),
     the lists joined in pixel order: the serial loop's lists exactly. Returns (n_cand,
@@ -517,8 +529,8 @@ def _pixels_kernel(level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron
         counts[j, 0], counts[j, 1], counts[j, 2], counts[j, 3] = _pixels_chunk(
             lo, hi, level, diff, t_last, b_on, b_off, th_min, log_c, alpha_c, ron_c, roff_c,
             lth_c, slope, cand, noisy, t_noise, pol, fire, spent, kind, th_on, th_off, rec_c,
-            rec_n, span, inv_span, t_a, t_end, refractory, dense, lam, logs, gain, leak_dark,
-            leak_photo, c_on, c_off, hot, lam_c, consts,
+            rec_n, span, inv_span, t_a, t_end, refractory, dense, keep, lam, logs, gain,
+            leak_dark, leak_photo, c_on, c_off, hot, lam_c, consts,
         )  # fmt: skip
     tot = np.zeros(4, np.int64)
     for j in range(parts):
@@ -805,6 +817,10 @@ class FastSignal:
         self.log_c, self.alpha_c = np.zeros(n, f32), np.zeros(n, f32)
         self.ron_c, self.roff_c, self.lth_c = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
         self.mult = f32(np.nan)
+        # The term caches hold every pixel's terms of lam_c (False after a step that kept
+        # them in its blocks only: the next step recomputes every pixel's).
+        self.cached = True
+        self.keep = True  # the deferred step writes the term caches
         self.slope = np.zeros(n, f32)
         self.kind = np.zeros(n, np.int8)  # the pixels kernel's quiet / candidate / noisy
         self.cand, self.noisy = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -847,7 +863,8 @@ class FastSignal:
         """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels).
         ``defer``: where every pixel's terms are due (most changed), only their log level is
         taken (into ``self.logs``) and True returned: the pixels kernel computes the terms
-        block by block (``dense``); False where the caches are up to date."""
+        block by block (``dense``), into the caches if ``self.keep``; False where the caches
+        are up to date."""
         k = _kernels()
         mult = consts[2]
         # Every pixel in vectorised passes from 15 % changed: the listed kernel gathers, and
@@ -857,15 +874,22 @@ class FastSignal:
         # changed (a video frame, a moving wrist camera), without listing them first (a pass
         # over every pixel, ~0.3-0.5 ms at VGA): the dense kernel's terms of an unchanged
         # pixel are its cached ones, bit for bit (tested).
+        # Where 60 % or more changed (a moving wrist camera, a video frame) the next step most
+        # likely needs every pixel's terms too: a deferred step keeps them in its blocks only
+        # (~10 % of a moving VGA step; lam_c stays exact, so the next one knows what changed).
         sample = lam[::64]
-        most = np.count_nonzero(sample != self.lam_c[::64]) >= 0.3 * sample.size
+        changed = np.count_nonzero(sample != self.lam_c[::64])
+        most = changed >= 0.3 * sample.size or not self.cached
         m = lam.size if most else k["changed"](lam, self.lam_c, self.changed, self.values)
         if 20 * m >= 3 * lam.size:
             # numpy's (SIMD) log, as the numpy path takes it: the same bits.
             logs = np.log(lam, out=self.logs)
             self.mult = mult
             if defer:
+                self.keep = changed < 0.6 * sample.size
+                self.cached = self.keep
                 return True
+            self.cached = True
             k["rates_dense"](
                 lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
                 em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
@@ -934,7 +958,7 @@ class FastSignal:
         consts = self._consts(em, t_end)
         parts = _threads()
         log_src, alpha_src = self.log_c, self.alpha_c
-        dense = False
+        dense, keep = False, True
         if self.held:  # this step's log level and photoreceptor step; the held hazards
             log_src = np.log(lam, out=self.values)
             alpha_src = self.alpha_h
@@ -944,13 +968,15 @@ class FastSignal:
             # Most pixels changed: their terms in the pixels kernel, a block at a time, read
             # while in cache (one pass fewer over a dozen arrays; ~10 % of a VGA step).
             dense = self._cache(em, lam, consts, parts, defer=True)
+            keep = self.keep
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
             log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
             em._theta_on, em._theta_off, self.rec_c, self.rec_n, consts[0], consts[1], t_a,
-            float(t_end), float(p.refractory), dense, lam, self.logs, em._gain, em._leak_dark,
-            em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, consts, parts,
+            float(t_end), float(p.refractory), dense, keep, lam, self.logs, em._gain,
+            em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, consts,
+            parts,
         )  # fmt: skip
         # Fresh budgets for the spent ones, drawn and carried as the numpy path does (ON, then
         # OFF; each less the hazard past its end in this step).
