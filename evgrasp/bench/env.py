@@ -12,7 +12,7 @@ steps run in plain loops (blocks); each bare block replays the physics states th
 started its steps from (the arm where the env's renders saw it) right after it; the ratio is
 that of the paired sums. The batched events vector env runs beside the sync one in
 interleaved blocks, with the cores the sync one keeps busy (a single env already renders on
-llvmpipe's threads and emulates on numba's): the ceiling of what two workers can add.
+llvmpipe's threads and emulates on numba's): about what two workers can add.
 """
 
 from __future__ import annotations
@@ -363,13 +363,14 @@ def bench_env(args: argparse.Namespace) -> dict:
     out[f"events_vector_sync_{k}_steps_per_s"] = ev["sync"]
     out[f"events_vector_batched_{k}_steps_per_s"] = ev["batched"]
     out["events_batched_speedup_2_workers"] = ev["ratio"]
-    # What two workers can add at most if a step costs the same CPU time in either: the
-    # machine's two-thread throughput over the cores one sync env keeps busy already.
+    # What two workers can add if a step costs the same CPU time in either (an estimate: the
+    # sync env's busy cores include idle threads spinning): the machine's two-thread
+    # throughput over the cores one sync env keeps busy already.
     out[f"events_vector_sync_{k}_cores_used"] = ev["sync_cores"]
     two = out["machine_two_thread_speedup"]
     ceiling = two / ev["sync_cores"] if two else None
     out["events_batched_ceiling_2_workers"] = ceiling
     log(f"bench: events {k} envs sync {ev['sync']:.1f}, batched {ev['batched']:.1f} "
         f"({ev['ratio']:.2f}x, interleaved); sync kept {ev['sync_cores']:.2f} cores busy, "
-        f"so two workers can add at most ~{ceiling or float('nan'):.2f}x")  # fmt: skip
+        f"so two workers can add about {ceiling or float('nan'):.2f}x")  # fmt: skip
     return out

@@ -187,7 +187,7 @@ class EventEmulator:
         sensor size takes the compiled path where the emulator has one
         (:mod:`.photocurrent_kernel`: the same bits). ``checked``: a float32 image known to
         be finite and >= 0 (a video's table-decoded frames) is not scanned for that again (two
-        passes over the frame, ~8 % of a VGA video frame's emulation on one core).
+        passes over the frame, ~5 % of a VGA video frame's emulation on one core).
         """
         lam = self._compiled_photocurrent(image)
         if lam is None:
