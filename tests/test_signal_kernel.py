@@ -132,6 +132,33 @@ def test_event_window_counts_saturate_at_the_uint16_top(compiled) -> None:
     assert c[0, 1, 1] == 65535 and c[0, 1, 2] == 2 and c[1, 1, 0] == 1 and c.sum() == 65538
 
 
+def _record_routes(monkeypatch) -> tuple[list, object]:
+    """Record each step's rates route: (True, keep) where its terms were left to the pixels
+    kernel (into the caches if keep), (False, None) where the caches served. Returns the list
+    and the unpatched ``FastSignal._cache``."""
+    from evgrasp.perception.events import signal_kernel as sk
+
+    cache = sk.FastSignal._cache
+    routes = []
+
+    def spy(self, em, lam, consts, parts, defer=False):
+        keep = cache(self, em, lam, consts, parts, defer)
+        routes.append((keep is not None, keep))
+        return keep
+
+    monkeypatch.setattr(sk.FastSignal, "_cache", spy)
+    return routes, cache
+
+
+def _dense_kernel_first(monkeypatch, cache) -> None:
+    """The reference route: every step's terms from the rates kernels ahead of the pixels
+    kernel (``cache``: the unpatched ``FastSignal._cache``)."""
+    from evgrasp.perception.events import signal_kernel as sk
+
+    monkeypatch.setattr(sk.FastSignal, "_cache", lambda self, em, lam, c, parts, defer=False:
+                        cache(self, em, lam, c, parts, False))  # fmt: skip
+
+
 @pytest.mark.parametrize("name", ["evk1-vga", "prophesee-hd"])  # beta != 1; order 2
 def test_terms_in_the_pixels_kernel_give_the_dense_kernels_events(name, monkeypatch) -> None:
     """A step where most pixels changed computes their terms inside the pixels kernel, block
@@ -143,19 +170,11 @@ def test_terms_in_the_pixels_kernel_give_the_dense_kernels_events(name, monkeypa
 
     preset = _preset(name, 200, 150)  # 30,000 pixels: blocks of 4096 end inside a slice
     frames = _frames(200, 150, 5)
-    calls = []
-    cache = sk.FastSignal._cache
-
-    def spy(self, em, lam, consts, parts, defer=False):
-        calls.append(cache(self, em, lam, consts, parts, defer))
-        return calls[-1]
-
-    monkeypatch.setattr(sk.FastSignal, "_cache", spy)
+    calls, cache = _record_routes(monkeypatch)
     with sk.kernel_threads(1):
         fused = _run(preset, frames, fast=True)
-    assert len(calls) == 4 and all(calls)  # every step's terms in the pixels kernel
-    monkeypatch.setattr(sk.FastSignal, "_cache", lambda self, em, lam, c, parts, defer=False:
-                        cache(self, em, lam, c, parts, False))  # fmt: skip
+    assert len(calls) == 4 and all(d for d, _ in calls)  # every step's terms in the kernel
+    _dense_kernel_first(monkeypatch, cache)
     separate = _run(preset, frames, fast=True)
     assert sum(len(e) for e in fused) > 5000
     for a, b in zip(fused, separate, strict=True):
@@ -171,7 +190,6 @@ def test_terms_kept_in_blocks_only_are_recomputed_before_a_listed_step(monkeypat
     with few changes must then compute every pixel's (into the caches) before a later one
     lists the changed pixels: the events equal those of the dense kernel run first, bit for
     bit, over big change, small change, small change, big change."""
-    from evgrasp.perception.events import signal_kernel as sk
 
     preset = _preset("evk1-vga", 160, 120)
     big = _frames(160, 120, 3)
@@ -186,20 +204,11 @@ def test_terms_kept_in_blocks_only_are_recomputed_before_a_listed_step(monkeypat
     f2 = touched(big[1])
     f3 = touched(f2)
     frames = [big[0], big[1], f2, f3, big[2]]
-    cache = sk.FastSignal._cache
-    routes = []
-
-    def spy(self, em, lam, consts, parts, defer=False):
-        dense = cache(self, em, lam, consts, parts, defer)
-        routes.append((dense, self.keep if dense else None))
-        return dense
-
-    monkeypatch.setattr(sk.FastSignal, "_cache", spy)
+    routes, cache = _record_routes(monkeypatch)
     got = _run(preset, frames, fast=True)
     # Kept in blocks only; every pixel's again (into the caches); listed; blocks only.
     assert routes == [(True, False), (True, True), (False, None), (True, False)]
-    monkeypatch.setattr(sk.FastSignal, "_cache", lambda self, em, lam, c, parts, defer=False:
-                        cache(self, em, lam, c, parts, False))  # fmt: skip
+    _dense_kernel_first(monkeypatch, cache)
     ref = _run(preset, frames, fast=True)
     assert sum(len(e) for e in ref) > 2000
     for a, b in zip(got, ref, strict=True):

@@ -820,7 +820,6 @@ class FastSignal:
         # The term caches hold every pixel's terms of lam_c (False after a step that kept
         # them in its blocks only: the next step recomputes every pixel's).
         self.cached = True
-        self.keep = True  # the deferred step writes the term caches
         self.slope = np.zeros(n, f32)
         self.kind = np.zeros(n, np.int8)  # the pixels kernel's quiet / candidate / noisy
         self.cand, self.noisy = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -859,12 +858,12 @@ class FastSignal:
                          self._closed, math.log(self.p.noise_corner)), np.float32)  # fmt: skip
 
     def _cache(self, em, lam: np.ndarray, consts: np.ndarray, parts: int,
-               defer: bool = False) -> bool:  # fmt: skip
-        """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels).
-        ``defer``: where every pixel's terms are due (most changed), only their log level is
-        taken (into ``self.logs``) and True returned: the pixels kernel computes the terms
-        block by block (``dense``), into the caches if ``self.keep``; False where the caches
-        are up to date."""
+               defer: bool = False) -> bool | None:  # fmt: skip
+        """The per-pixel terms of photocurrent ``lam`` into the caches (changed pixels);
+        returns None where the caches are up to date. ``defer``: where every pixel's terms are
+        due (most changed), only their log level is taken (into ``self.logs``): the pixels
+        kernel computes the terms block by block (``dense``), into the caches where the
+        returned ``keep`` is True, in its blocks only where False."""
         k = _kernels()
         mult = consts[2]
         # Every pixel in vectorised passes from 15 % changed: the listed kernel gathers, and
@@ -886,16 +885,15 @@ class FastSignal:
             logs = np.log(lam, out=self.logs)
             self.mult = mult
             if defer:
-                self.keep = changed < 0.6 * sample.size
-                self.cached = self.keep
-                return True
+                self.cached = changed < 0.6 * sample.size
+                return self.cached
             self.cached = True
             k["rates_dense"](
                 lam, logs, em._theta_on, em._theta_off, em._gain, em._leak_dark,
                 em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
                 self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
             )  # fmt: skip
-            return False
+            return None
         if mult != self.mult:  # a new frame interval: every pixel's photoreceptor step
             z, bits = self._scratch[3], self._scratch[4]
             k["alpha"](lam, self.alpha_c, z, bits, consts[3], consts[4], mult, parts)
@@ -906,7 +904,7 @@ class FastSignal:
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, self.log_c,
             self.ron_c, self.roff_c, self.lth_c, self.alpha_c, consts, *self._scratch, parts,
         )  # fmt: skip
-        return False
+        return None
 
     def warm(self, em) -> None:
         """Compile (or load from numba's cache) both rates kernels now, not inside a timed
@@ -958,7 +956,7 @@ class FastSignal:
         consts = self._consts(em, t_end)
         parts = _threads()
         log_src, alpha_src = self.log_c, self.alpha_c
-        dense, keep = False, True
+        keep = None  # the terms are in the caches (see _cache)
         if self.held:  # this step's log level and photoreceptor step; the held hazards
             log_src = np.log(lam, out=self.values)
             alpha_src = self.alpha_h
@@ -967,14 +965,14 @@ class FastSignal:
         else:
             # Most pixels changed: their terms in the pixels kernel, a block at a time, read
             # while in cache (one pass fewer over a dozen arrays; ~10 % of a VGA step).
-            dense = self._cache(em, lam, consts, parts, defer=True)
-            keep = self.keep
+            keep = self._cache(em, lam, consts, parts, defer=True)
+        dense = keep is not None
         n_cand, n_noisy, n_fire, n_spent = k["pixels"](
             em._level, em._diff, em._t_last, em._budget_on, em._budget_off, em._theta_min,
             log_src, alpha_src, self.ron_c, self.roff_c, self.lth_c, self.slope,
             self.cand, self.noisy, self.t_noise, self.pol, self.fire, self.spent, self.kind,
             em._theta_on, em._theta_off, self.rec_c, self.rec_n, consts[0], consts[1], t_a,
-            float(t_end), float(p.refractory), dense, keep, lam, self.logs, em._gain,
+            float(t_end), float(p.refractory), dense, bool(keep), lam, self.logs, em._gain,
             em._leak_dark, em._leak_photo, em._c_on, em._c_off, em._hot_on, self.lam_c, consts,
             parts,
         )  # fmt: skip

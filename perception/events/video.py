@@ -586,10 +586,9 @@ def emulate_frames(
         t_prev = emulator.t
         stats.substeps += n
         stats.max_substeps = max(stats.max_substeps, n)
-        if local.size > LOCAL_SUBSTEPS_MAX * lam.size:  # most of the frame: every pixel
-            local = np.arange(lam.size)
-        stats.substep_pixels += local.size
-        if 0 < local.size < lam.size:
+        every = local.size > LOCAL_SUBSTEPS_MAX * lam.size  # most of the frame: every pixel
+        stats.substep_pixels += lam.size if every else local.size
+        if local.size and not every:
             ev = _local_substeps(emulator, prev_lam, lam, t_frame, n, local)
             yield _after(ev, order)
             if on_time:
