@@ -328,3 +328,41 @@ def test_compiled_and_numpy_evt3_decoders_agree(rng) -> None:
     _both_paths_raise(evt3_mod.Evt3Decoder, bad, "unknown event type 0x9 at word 321")
     past = np.array([0x3000 | 2040, 0x4FFF], dtype=np.uint16)
     _both_paths_raise(evt3_mod.Evt3Decoder, past, "past x = 2047")
+
+
+def test_lean_numba_loads_without_scipy_linalg_and_scipy_still_imports() -> None:
+    """The CLI's numba start-up skips SciPy's linear algebra; SciPy still imports after, and
+    the compiled signal path gives the numpy path's events."""
+    import subprocess
+    import sys
+
+    from evgrasp.perception.events import accel
+
+    if not accel.available():
+        pytest.skip("numba not installed (optional 'fast' extra)")
+    code = """
+import sys
+import numpy as np
+from evgrasp.perception.events import accel
+accel.lean_numba()
+numba = accel.import_numba()
+assert "numba.np.arraymath" in sys.modules and "scipy.linalg" not in sys.modules
+import numba.np.arraymath as am
+assert am._HAVE_BLAS is False  # numba's own loops for its np.dot-style helpers
+import scipy.linalg
+assert scipy.linalg.norm(np.ones(4)) == 2.0
+from evgrasp.perception.events import get_preset
+from evgrasp.perception.events.emulator import EventEmulator
+p = get_preset("evk1-vga").with_(width=64, height=48, cx=32, cy=24, k1=0.0, k2=0.0)
+img = np.full((48, 64, 3), 0.5, np.float32)
+runs = []
+for fast in (True, False):
+    em = EventEmulator(p, scene_lux=30, seed=1, fast=fast)
+    em.reset(img)
+    runs.append(em.step(img * 1.5, 0.02))
+assert len(runs[0]) > 100 and np.array_equal(runs[0], runs[1])
+print("ok")
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr

@@ -197,9 +197,19 @@ def test_moving_video_to_every_writer(tmp_path) -> None:
     assert results[0]["events"] == results[1]["events"] > 1000
     assert results[0]["duration_s"] == pytest.approx(0.2 + 3 / 25)
     assert results[0]["substeps"] >= 3 and "emulate" in proc.stderr  # progress on stderr
+    assert results[0]["steady_real_time_factor"] is None  # 0.12 s of motion: too short to say
     a, _ = read_events(tmp_path / "out.raw")
     b, _ = read_events(tmp_path / "out.h5")
     assert np.array_equal(a["t"], b["t"]) and np.array_equal(a["x"], b["x"])
+
+
+def test_steady_factor_counts_from_the_first_moving_frame() -> None:
+    from evgrasp.jobs.emulate_video import _steady_factor
+
+    # 3 s emulated over 1.5 s of wall after the first mark: 2x, whatever came before it.
+    assert _steady_factor([(10.0, 0.02), (11.5, 3.02)]) == pytest.approx(2.0)
+    assert _steady_factor([(10.0, 0.02), (10.2, 0.9)]) is None  # under 1 s emulated
+    assert _steady_factor([(10.0, 0.02)]) is None
 
 
 def test_bad_video_input_is_one_line_and_writes_nothing(tmp_path) -> None:

@@ -4,7 +4,8 @@ A procedural picture (smooth blobs with sharp edges, sRGB values) panned at 30 p
 as PNG frames at 50 fps (outside the timing); ``emulate`` converts ``--frames`` frames, then
 three and nine times as many, through the CLI's job (decoding, sub-steps, EVT 2.0 writer). The
 numbers: events per second, the clip's emulated seconds per wall second (the real-time
-factor), and the peak memory after each clip (flat in the clip's length when the last adds
+factor; ``steady_``: after the first moving frame, whose step loads numba's kernels), and the
+peak memory after each clip (flat in the clip's length when the last adds
 nothing to the one before).
 """
 
@@ -55,7 +56,8 @@ def bench_video(args: argparse.Namespace) -> dict:
             runs.append({
                 "frames": r["frames"], "duration_s": r["duration_s"], "events": r["events"],
                 "wall_s": r["wall_s"], "events_per_s": r["events_per_s"],
-                "real_time_factor": r["real_time_factor"], "substeps": r["substeps"],
+                "real_time_factor": r["real_time_factor"],
+                "steady_real_time_factor": r["steady_real_time_factor"], "substeps": r["substeps"],
                 "peak_rss_mb": peak_mb,
             })  # fmt: skip
     return {

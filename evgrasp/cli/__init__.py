@@ -111,6 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _refusal(str(exc), 2, "refused", wants_json)
     wants_json = bool(getattr(args, "json", False))
     func: Callable[[argparse.Namespace], dict | None] = args.func
+    from evgrasp.perception.events.accel import lean_numba
+
+    lean_numba()  # a command's start-up: numba without SciPy's linear algebra
     try:
         result = func(args)
     except KeyboardInterrupt:

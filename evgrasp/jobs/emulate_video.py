@@ -67,9 +67,19 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
     counted = {"n": 0, "on": 0}
     total_s = static_s + src.duration_s
     t_wall = time.perf_counter()
+    # (wall [s], emulated [s]) where the first moving frame's interval ends: numba loads its
+    # kernels before (~0.5 s once per process); the rate after it is the sustained one.
+    steady: list[tuple[float, float]] = []
+    t_steady = static_s + 1.0 / src.fps - 1e-9
 
     def chunks():
         with Progress(total_s, "emulate", unit="s", enabled=not args.quiet) as bar:
+
+            def on_time(t: float) -> None:
+                bar.update(t - bar.done)
+                if t >= t_steady:  # the first mark stays; the second follows the last chunk
+                    steady[min(len(steady), 1) :] = [(time.perf_counter(), t)]
+
             # Decoded a frame ahead on a thread (imread releases the GIL).
             frames = prefetched(to_print(f) for f in src.raw_frames())
             for ev in emulate_frames(
@@ -80,7 +90,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
                 fraction=args.substep_fraction,
                 rule=getattr(args, "substep_rule", "deviation"),
                 stats=stats,
-                on_time=lambda t: bar.update(t - bar.done),
+                on_time=on_time,
                 checked=True,  # PrintFrames: table values, finite and >= 0
             ):
                 counted["n"] += len(ev)
@@ -118,6 +128,7 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
         "wall_s": wall,
         "events_per_s": n / wall if wall > 0 else 0.0,
         "real_time_factor": duration / wall if wall > 0 else 0.0,
+        "steady_real_time_factor": _steady_factor(steady),
         "out": str(out),
     }
     if not args.json:
@@ -126,3 +137,11 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
             f"{result['real_time_factor']:.2f}x real time) -> {out}"
         )
     return result
+
+
+def _steady_factor(marks: list[tuple[float, float]]) -> float | None:
+    """Emulated seconds per wall second after the first moving frame (its kernels loaded),
+    from the (wall, emulated) marks there and at the last chunk; None over less than 1 s."""
+    if len(marks) < 2 or marks[1][1] - marks[0][1] < 1.0:
+        return None
+    return (marks[1][1] - marks[0][1]) / max(marks[1][0] - marks[0][0], 1e-9)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+import sys
 
 import numpy as np
 
@@ -30,9 +31,36 @@ def available() -> bool:
     return not os.environ.get("EVGRASP_NO_NUMBA") and installed()
 
 
+_LEAN = False
+
+
+def lean_numba() -> None:
+    """Let this process load numba without SciPy (the CLI's: none of evgrasp's kernels needs
+    numba's BLAS-backed maths). numba's array-maths module imports ``scipy.linalg`` when it is
+    imported, only to learn whether compiled ``np.dot``-style code may call BLAS (~0.3 s of a
+    command's start-up here); told there is none, numba uses its own loops there. SciPy stays
+    importable as usual; no effect once numba or ``scipy.linalg`` is loaded."""
+    global _LEAN
+    _LEAN = True
+
+
+def import_numba():
+    """``import numba``, after :func:`lean_numba` without SciPy's linear algebra."""
+    if _LEAN and "numba" not in sys.modules and "scipy.linalg" not in sys.modules:
+        sys.modules["scipy.linalg"] = None  # numba's probe then finds no SciPy BLAS
+        try:
+            import numba.np.arraymath
+        finally:
+            if "scipy.linalg" in sys.modules and sys.modules["scipy.linalg"] is None:
+                del sys.modules["scipy.linalg"]
+    import numba
+
+    return numba
+
+
 @functools.cache
 def _kernels() -> dict:
-    import numba
+    numba = import_numba()
 
     jit = numba.njit(cache=True, nogil=True)
     return {"evt2": jit(_evt2_kernel), "evt3": jit(_evt3_kernel),

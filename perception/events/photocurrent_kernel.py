@@ -49,7 +49,9 @@ prange = range  # numba.prange inside the compiled kernels
 @functools.cache
 def _kernels() -> dict:
     brief_spin_wait()  # before numba's first parallel launch loads OpenMP
-    import numba
+    from evgrasp.perception.events.accel import import_numba
+
+    numba = import_numba()
 
     # error_model="numpy": IEEE division (no zero test per division, which blocks SIMD).
     par = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")

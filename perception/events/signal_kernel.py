@@ -745,7 +745,9 @@ prange = range  # numba.prange inside the compiled kernels
 @functools.cache
 def _kernels() -> dict:
     brief_spin_wait()  # before numba's first parallel launch loads OpenMP
-    import numba
+    from evgrasp.perception.events.accel import import_numba
+
+    numba = import_numba()
 
     # error_model="numpy": a float division by zero gives inf / nan as IEEE says instead of
     # raising; without it every division carries a zero test and no loop is vectorised

@@ -416,7 +416,9 @@ def _change_pass(lam_a, lam_b, limits, out):  # pragma: no cover - compiled
 
 @functools.cache
 def _change_kernel():
-    import numba
+    from evgrasp.perception.events.accel import import_numba
+
+    numba = import_numba()
 
     # nnan / nsz let the max reductions vectorise (a max is exact in any order; the
     # photocurrents and limits are positive numbers); the divisions stay IEEE.
