@@ -37,8 +37,9 @@ _LEAN = False
 def lean_numba() -> None:
     """Let this process load numba without SciPy (the CLI's: none of evgrasp's kernels needs
     numba's BLAS-backed maths). numba's array-maths module imports ``scipy.linalg`` when it is
-    imported, only to learn whether compiled ``np.dot``-style code may call BLAS (~0.3 s of a
-    command's start-up here); told there is none, numba uses its own loops there. SciPy stays
+    imported, only to learn whether compiled ``np.dot``-style code may call BLAS (a command's
+    start-up to its first kernel: 0.62 against 0.76 s here); told there is none, numba uses its
+    own loops there. SciPy stays
     importable as usual; no effect once numba or ``scipy.linalg`` is loaded."""
     global _LEAN
     _LEAN = True

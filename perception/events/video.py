@@ -404,8 +404,8 @@ def frame_change_pixels(
 def _change_pass(lam_a, lam_b, limits, r_out, w_out):  # pragma: no cover - compiled
     """Per pixel the ratio ``r`` of the larger to the smaller photocurrent and ``(r - 1) /
     limit``, in float64. Written out, not reduced here: numba leaves a loop with max
-    reductions scalar (one division after another, 0.85 ms a VGA frame); this one
-    vectorises, and numpy's max and listing passes after it take 0.25 ms together."""
+    reductions scalar (one division after another); this one vectorises. With numpy's max
+    and listing passes after it: 0.40-0.61 against 0.84-0.89 ms a VGA frame, one core."""
     for i in range(lam_a.size):
         a, b = np.float64(lam_a[i]), np.float64(lam_b[i])
         r = max(a, b) / min(a, b)
