@@ -330,7 +330,7 @@ def test_compiled_and_numpy_evt3_decoders_agree(rng) -> None:
     _both_paths_raise(evt3_mod.Evt3Decoder, past, "past x = 2047")
 
 
-def test_lean_numba_loads_without_scipy_linalg_and_scipy_still_imports() -> None:
+def test_lean_numba_loads_without_scipy_linalg_and_scipy_still_imports(tmp_path) -> None:
     """The CLI's numba start-up skips SciPy's linear algebra; SciPy still imports after, and
     the compiled signal path gives the numpy path's events."""
     import subprocess
@@ -363,6 +363,7 @@ for fast in (True, False):
 assert len(runs[0]) > 100 and np.array_equal(runs[0], runs[1])
 print("ok")
 """
+    # Not from the checkout's root: its evgrasp/ folder would shadow the installed package.
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+                          timeout=300, cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
