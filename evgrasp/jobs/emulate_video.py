@@ -78,7 +78,10 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
             def on_time(t: float) -> None:
                 bar.update(t - bar.done)
                 if t >= t_steady:  # the first mark stays; the second follows the last chunk
-                    steady[min(len(steady), 1) :] = [(time.perf_counter(), t)]
+                    mark = (time.perf_counter(), t)
+                    if not steady:
+                        steady.append(mark)
+                    steady[1:] = [mark]
 
             # Decoded a frame ahead on a thread (imread releases the GIL).
             frames = prefetched(to_print(f) for f in src.raw_frames())

@@ -52,7 +52,7 @@ def import_numba():
         try:
             import numba.np.arraymath
         finally:
-            if "scipy.linalg" in sys.modules and sys.modules["scipy.linalg"] is None:
+            if sys.modules.get("scipy.linalg", 0) is None:  # still the block: remove it
                 del sys.modules["scipy.linalg"]
     import numba
 

@@ -389,16 +389,13 @@ def frame_change_pixels(
     if accel.available():
         r, w = np.empty(lam_a.size), np.empty(lam_a.size)
         _change_kernel()(lam_a, lam_b, limits, r, w)
-        big, worst = float(r.max()), float(w.max())
-        pixels = np.flatnonzero(w - 1e-9 > 1.0) if worst - 1e-9 > 1.0 else np.zeros(0, np.int64)
     else:
         a, b = lam_a.astype(np.float64), lam_b.astype(np.float64)
         r = np.maximum(a, b) / np.minimum(a, b)
-        big = float(np.max(r))
         w = (r - 1.0) / limits
-        worst = float(np.max(w))
-        pixels = np.flatnonzero(w - 1e-9 > 1.0)
-    return math.log(big), max(1, math.ceil(worst - 1e-9)), pixels
+    worst = float(w.max())
+    pixels = np.flatnonzero(w - 1e-9 > 1.0) if worst - 1e-9 > 1.0 else np.zeros(0, np.int64)
+    return math.log(float(r.max())), max(1, math.ceil(worst - 1e-9)), pixels
 
 
 def _change_pass(lam_a, lam_b, limits, r_out, w_out):  # pragma: no cover - compiled
