@@ -93,11 +93,19 @@ class VideoSource:
 
         Raises :class:`EventError` for a frame that cannot be read or has another size."""
         if self.files:
+            from evgrasp.perception.events import png_frames
+
+            fast = png_frames.available()
             for f in self.files:
-                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+                # Plain 8-bit PNGs by ISA-L and a compiled unfilter where installed (~2x
+                # OpenCV's libpng here, the same pixels); anything else by OpenCV.
+                img = png_frames.read_png(f) if fast and f.suffix.lower() == ".png" else None
                 if img is None:
-                    raise EventError(f"frame {f} is not a readable image file")
-                yield self._checked(_values(img, f), f"frame {f.name}")
+                    img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+                    if img is None:
+                        raise EventError(f"frame {f} is not a readable image file")
+                    img = _values(img, f)
+                yield self._checked(img, f"frame {f.name}")
             return
         cap = cv2.VideoCapture(str(self.path))
         try:
