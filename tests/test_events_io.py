@@ -331,8 +331,9 @@ def test_compiled_and_numpy_evt3_decoders_agree(rng) -> None:
 
 
 def test_lean_numba_loads_without_scipy_linalg_and_scipy_still_imports(tmp_path) -> None:
-    """The CLI's numba start-up skips SciPy's linear algebra; SciPy still imports after, and
-    the compiled signal path gives the numpy path's events."""
+    """The CLI's numba start-up skips SciPy's linear algebra and the garbage collector's passes
+    (the collector on again after); SciPy still imports after, and the compiled signal path
+    gives the numpy path's events."""
     import subprocess
     import sys
 
@@ -349,6 +350,8 @@ numba = accel.import_numba()
 assert "numba.np.arraymath" in sys.modules and "scipy.linalg" not in sys.modules
 import numba.np.arraymath as am
 assert am._HAVE_BLAS is False  # numba's own loops for its np.dot-style helpers
+import gc
+assert gc.isenabled() and gc.get_freeze_count() > 1000  # numba's objects left out of collections
 import scipy.linalg
 assert scipy.linalg.norm(np.ones(4)) == 2.0
 from evgrasp.perception.events import get_preset

@@ -10,6 +10,7 @@ only; without it :func:`available` is False and the numpy path is used;
 from __future__ import annotations
 
 import functools
+import gc
 import importlib.util
 import os
 import sys
@@ -40,7 +41,12 @@ def lean_numba() -> None:
     imported, only to learn whether compiled ``np.dot``-style code may call BLAS (a command's
     start-up to its first kernel: 0.62 against 0.76 s here); told there is none, numba uses its
     own loops there. SciPy stays
-    importable as usual; no effect once numba or ``scipy.linalg`` is loaded."""
+    importable as usual; no effect once numba or ``scipy.linalg`` is loaded.
+
+    The import also runs with the garbage collector paused and then freezes what is alive
+    (``gc.freeze``): numba's ~60,000 long-lived objects are not scanned again by later
+    collections or at exit (a 3 s VGA video's command: 2.91-3.00 against 3.26-3.63 s, most of
+    it at the interpreter's exit). A process-wide change, so the CLI's only."""
     global _LEAN
     _LEAN = True
 
@@ -49,11 +55,14 @@ def import_numba():
     """``import numba``, after :func:`lean_numba` without SciPy's linear algebra."""
     if _LEAN and "numba" not in sys.modules and "scipy.linalg" not in sys.modules:
         sys.modules["scipy.linalg"] = None  # numba's probe then finds no SciPy BLAS
+        gc.disable()
         try:
             import numba.np.arraymath
         finally:
             if sys.modules.get("scipy.linalg", 0) is None:  # still the block: remove it
                 del sys.modules["scipy.linalg"]
+            gc.enable()
+        gc.freeze()
     import numba
 
     return numba
