@@ -14,6 +14,7 @@ import gc
 import importlib.util
 import os
 import sys
+import threading
 
 import numpy as np
 
@@ -33,6 +34,7 @@ def available() -> bool:
 
 
 _LEAN = False
+_IMPORT_LOCK = threading.Lock()
 
 
 def lean_numba() -> None:
@@ -53,16 +55,18 @@ def lean_numba() -> None:
 
 def import_numba():
     """``import numba``, after :func:`lean_numba` without SciPy's linear algebra."""
-    if _LEAN and "numba" not in sys.modules and "scipy.linalg" not in sys.modules:
-        sys.modules["scipy.linalg"] = None  # numba's probe then finds no SciPy BLAS
-        gc.disable()
-        try:
-            import numba.np.arraymath
-        finally:
-            if sys.modules.get("scipy.linalg", 0) is None:  # still the block: remove it
-                del sys.modules["scipy.linalg"]
-            gc.enable()
-        gc.freeze()
+    # One thread at a time: a video's frame reader and its emulator load kernels at once.
+    with _IMPORT_LOCK:
+        if _LEAN and "numba" not in sys.modules and "scipy.linalg" not in sys.modules:
+            sys.modules["scipy.linalg"] = None  # numba's probe then finds no SciPy BLAS
+            gc.disable()
+            try:
+                import numba.np.arraymath
+            finally:
+                if sys.modules.get("scipy.linalg", 0) is None:  # still the block: remove it
+                    del sys.modules["scipy.linalg"]
+                gc.enable()
+            gc.freeze()
     import numba
 
     return numba

@@ -1,11 +1,11 @@
 """Fast reading of plain 8-bit PNG frames (a folder of video frames).
 
 OpenCV reads a PNG through libpng and the system zlib, whose inflate is most of the time: a
-VGA RGB frame of a panned photo took 5.4-6.4 ms here, a third of a 50 fps frame's 20 ms on one
+VGA RGB frame of a panned photo took 6.0-6.1 ms here, a third of a 50 fps frame's 20 ms on one
 core. With the ``fast`` extra (``isal``: Intel ISA-L's inflate, and numba) this module reads
-the common case itself: ISA-L inflates the image data (2.1-2.6 ms) and a compiled loop undoes
-the PNG row filters (PNG specification, ISO/IEC 15948, section 9), channel by channel so
-that each byte waits on one addition.
+the common case itself in 3.4-3.7 ms: ISA-L inflates the image data (2.1-2.6 ms) and a
+compiled loop undoes the PNG row filters (0.7 ms; PNG specification, ISO/IEC 15948, section
+9), channel by channel so that each byte waits on one addition.
 
 It takes 8-bit gray, RGB and RGBA, non-interlaced, whose chunks all have valid CRCs and hold
 nothing that changes the pixels OpenCV gives (a palette, transparency, 16 bits, Adam7); for
@@ -115,7 +115,7 @@ def _unfilter(raw, h, stride, bpp, out):  # pragma: no cover - compiled
     """Undo the PNG row filters of ``raw`` (h rows of a filter byte and ``stride`` bytes)
     into ``out`` (h * stride bytes, ``bpp`` bytes a pixel); False at an unknown filter type.
     Channel by channel with the left neighbour and the upper-left one kept in registers: a
-    byte-by-byte loop waits on each store (1.2 against ~0.4 ms a VGA RGB frame)."""
+    byte-by-byte loop waits on each store (1.2 against 0.7 ms a VGA RGB frame)."""
     for y in range(h):
         r = y * (stride + 1)
         kind = raw[r]
