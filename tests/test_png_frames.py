@@ -134,6 +134,10 @@ def test_declines_what_it_does_not_read(tmp_path, rng):
     good = _png(img, [1])
     cases["bad crc"] = good[:-20] + bytes([good[-20] ^ 1]) + good[-19:]
     cases["truncated"] = good[:-12]
+    split = _png(img, [1], split=50)
+    first_end = 33 + 12 + 50  # signature and IHDR, then the first IDAT chunk
+    text = _chunk(b"tEXt", b"k\x00v")
+    cases["data in two runs"] = split[:first_end] + text + split[first_end:]
     for name, data in cases.items():
         f = tmp_path / f"{name}.png"
         f.write_bytes(data)

@@ -80,7 +80,7 @@ def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
     if not data.startswith(SIGNATURE):
         return None
     view = memoryview(data)
-    pos, header, idat = len(SIGNATURE), None, []
+    pos, header, idat, last = len(SIGNATURE), None, [], b""
     while True:
         if pos + 12 > len(data):
             return None  # truncated: no IEND
@@ -105,9 +105,12 @@ def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
                 return None
             header = (w, h, CHANNELS[colour])
         elif kind == b"IDAT":
+            if idat and last != b"IDAT":
+                return None  # the image data must be one run of chunks
             idat.append(view[pos + 8 : end])
         elif kind == b"IEND":
             return (header, idat) if idat else None
+        last = kind
         pos = end + 4
 
 
