@@ -138,6 +138,9 @@ def test_declines_what_it_does_not_read(tmp_path, rng):
     first_end = 33 + 12 + 50  # signature and IHDR, then the first IDAT chunk
     text = _chunk(b"tEXt", b"k\x00v")
     cases["data in two runs"] = split[:first_end] + text + split[first_end:]
+    ihdr = good[8:33]
+    bad_data = _chunk(b"IDAT", b"x\x9c not deflate data")  # its CRC right, its stream not
+    cases["bad stream"] = png_frames.SIGNATURE + ihdr + bad_data + _chunk(b"IEND", b"")
     for name, data in cases.items():
         f = tmp_path / f"{name}.png"
         f.write_bytes(data)
