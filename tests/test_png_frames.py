@@ -132,8 +132,10 @@ def test_declines_what_it_does_not_read(tmp_path, rng):
         "not a png": b"GIF89a" + bytes(40),
     }
     good = _png(img, [1])
-    cases["bad crc"] = good[:-20] + bytes([good[-20] ^ 1]) + good[-19:]
-    cases["truncated"] = good[:-12]
+    # A bad CRC outside IHDR / IDAT: libpng reads past it, so OpenCV is left to.
+    text_first = _png(img, [1], extra=[_chunk(b"tEXt", b"k\x00v")])
+    cases["bad text crc"] = text_first[: 33 + 11] + b"w" + text_first[33 + 12 :]
+    cases["bad IEND crc"] = good[:-1] + bytes([good[-1] ^ 1])
     split = _png(img, [1], split=50)
     first_end = 33 + 12 + 50  # signature and IHDR, then the first IDAT chunk
     text = _chunk(b"tEXt", b"k\x00v")
@@ -145,6 +147,27 @@ def test_declines_what_it_does_not_read(tmp_path, rng):
         f = tmp_path / f"{name}.png"
         f.write_bytes(data)
         assert png_frames.read_png(f) is None, name
+    for name in ("bad text crc", "bad IEND crc"):
+        assert _opencv(tmp_path / f"{name}.png").shape == img.shape, name
+
+
+def test_damage_that_libpng_cannot_read_past_is_named(tmp_path, rng):
+    img = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    good = _png(img, [1], split=300)
+    first_idat = 33  # after the signature and IHDR
+    cases = {
+        "cut in its data": (good[: first_idat + 100], r"it ends at byte 133, inside the 'IDAT' "
+                            r"chunk at byte 33 \(212 bytes missing\)"),
+        "cut before IEND": (good[:-12], r"it ends at byte \d+, before its IEND chunk"),
+        "bad data crc": (good[:46] + bytes([good[46] ^ 1]) + good[47:],
+                         r"its IDAT chunk at byte 33 fails its CRC"),
+    }  # fmt: skip
+    for name, (data, message) in cases.items():
+        f = tmp_path / f"{name}.png"
+        f.write_bytes(data)
+        assert cv2.imread(str(f), cv2.IMREAD_UNCHANGED) is None, name  # libpng fails too
+        with pytest.raises(EventError, match=rf"frame .*{name}\.png is damaged: {message}"):
+            png_frames.read_png(f)
 
 
 def test_folder_frames_the_same_with_and_without_the_fast_reader(tmp_path, rng, monkeypatch):
@@ -160,11 +183,19 @@ def test_folder_frames_the_same_with_and_without_the_fast_reader(tmp_path, rng, 
         np.testing.assert_array_equal(a, b)
 
 
-def test_a_damaged_frame_still_says_so(tmp_path, rng):
+def test_a_damaged_frame_still_says_so(tmp_path, rng, monkeypatch):
     img = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
     cv2.imwrite(str(tmp_path / "00.png"), img)
     data = (tmp_path / "00.png").read_bytes()
     (tmp_path / "01.png").write_bytes(data[: len(data) // 2])
     src = open_video(tmp_path, 10.0)
+    with pytest.raises(EventError, match=r"01\.png is damaged: it ends at byte \d+, inside"):
+        list(src.raw_frames())
+    first = tmp_path / "first"
+    first.mkdir()
+    (first / "00.png").write_bytes(data[: len(data) // 2])
+    with pytest.raises(EventError, match=r"00\.png is damaged: it ends at byte"):
+        open_video(first, 10.0)
+    monkeypatch.setenv("EVGRASP_NO_NUMBA", "1")  # OpenCV alone: its own words
     with pytest.raises(EventError, match=r"01\.png is not a readable image file"):
         list(src.raw_frames())

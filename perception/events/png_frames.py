@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from evgrasp.perception.events.errors import EventError
+
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 """The 8 bytes every PNG file starts with."""
 CHANNELS = {0: 1, 2: 3, 6: 4}
@@ -44,13 +46,27 @@ def available() -> bool:
     return accel.available() and importlib.util.find_spec("isal") is not None
 
 
+def check_png(path: str | Path) -> None:
+    """Raises :class:`EventError` for the damage :func:`read_png` names, without decoding
+    (a folder's first frame: its size is read by OpenCV, before numba loads)."""
+    try:
+        _parse(Path(path).read_bytes())
+    except _Damaged as e:
+        raise EventError(f"frame {path} is damaged: {e}") from None
+
+
 def read_png(path: str | Path) -> np.ndarray | None:
     """The pixels of a plain 8-bit PNG file: uint8, (H, W) gray or (H, W, 3) RGB (an alpha
     channel dropped), or None when this reader does not take the file (read it with OpenCV).
 
-    Needs :func:`available`."""
+    Raises :class:`EventError` for damage that OpenCV cannot read past either (libpng's
+    error), naming it: the file ends before its IEND chunk, or an IHDR / IDAT chunk fails its
+    CRC. Needs :func:`available`."""
     data = Path(path).read_bytes()
-    parsed = _parse(data)
+    try:
+        parsed = _parse(data)
+    except _Damaged as e:
+        raise EventError(f"frame {path} is damaged: {e}") from None
     if parsed is None:
         return None
     (w, h, ch), idat = parsed
@@ -74,7 +90,9 @@ def read_png(path: str | Path) -> np.ndarray | None:
 
 def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
     """((width, height, channels), the IDAT chunks' data) of a PNG this reader takes, else
-    None: every chunk's CRC checked (ISA-L's CRC-32: ~0.01 ms a frame)."""
+    None: every chunk's CRC checked (ISA-L's CRC-32: ~0.01 ms a frame). Raises
+    :class:`_Damaged` where libpng fails too (measured: a file cut anywhere before its IEND,
+    a bad IHDR / IDAT CRC; a bad CRC elsewhere it reads past)."""
     from isal import isal_zlib
 
     if not data.startswith(SIGNATURE):
@@ -83,13 +101,20 @@ def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
     pos, header, idat, last = len(SIGNATURE), None, [], b""
     while True:
         if pos + 12 > len(data):
-            return None  # truncated: no IEND
+            raise _Damaged(f"it ends at byte {len(data)}, before its IEND chunk")
         (n,) = struct.unpack_from(">I", data, pos)
         kind = data[pos + 4 : pos + 8]
         end = pos + 8 + n
-        if end + 4 > len(data) or kind not in PLAIN_CHUNKS:
+        if end + 4 > len(data):
+            raise _Damaged(
+                f"it ends at byte {len(data)}, inside the {kind.decode('latin-1')!r} chunk "
+                f"at byte {pos} ({end + 4 - len(data)} bytes missing)"
+            )
+        if kind not in PLAIN_CHUNKS:
             return None
         if isal_zlib.crc32(view[pos + 4 : end]) != struct.unpack_from(">I", data, end)[0]:
+            if kind in (b"IHDR", b"IDAT"):
+                raise _Damaged(f"its {kind.decode()} chunk at byte {pos} fails its CRC")
             return None
         if header is None and kind != b"IHDR":
             return None
@@ -112,6 +137,10 @@ def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
             return (header, idat) if idat else None
         last = kind
         pos = end + 4
+
+
+class _Damaged(Exception):
+    """A PNG that no reader can decode (the message says where)."""
 
 
 def _unfilter(raw, h, stride, bpp, out):  # pragma: no cover - compiled

@@ -97,15 +97,7 @@ class VideoSource:
 
             fast = png_frames.available()
             for f in self.files:
-                # Plain 8-bit PNGs by ISA-L and a compiled unfilter where installed (~2x
-                # OpenCV's libpng here, the same pixels); anything else by OpenCV.
-                img = png_frames.read_png(f) if fast and f.suffix.lower() == ".png" else None
-                if img is None:
-                    img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-                    if img is None:
-                        raise EventError(f"frame {f} is not a readable image file")
-                    img = _values(img, f)
-                yield self._checked(img, f"frame {f.name}")
+                yield self._checked(_read_frame(f, fast), f"frame {f.name}")
             return
         cap = cv2.VideoCapture(str(self.path))
         try:
@@ -128,6 +120,22 @@ class VideoSource:
                 f"{self.width}x{self.height}: frames must have one size"
             )
         return img
+
+
+def _read_frame(f: Path, fast: bool) -> np.ndarray:
+    """A frame file's values as :func:`_values` gives them. Plain 8-bit PNGs by ISA-L and a
+    compiled unfilter where ``fast`` (:func:`.png_frames.available`: ~1.7x OpenCV's libpng
+    here, the same pixels); anything else by OpenCV. Raises :class:`EventError` (one line)
+    for a file that cannot be read."""
+    from evgrasp.perception.events import png_frames
+
+    img = png_frames.read_png(f) if fast and f.suffix.lower() == ".png" else None
+    if img is None:
+        raw = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise EventError(f"frame {f} is not a readable image file")
+        img = _values(raw, f)
+    return img
 
 
 def _values(img: np.ndarray, where: Path) -> np.ndarray:
@@ -177,6 +185,10 @@ def open_video(path: str | Path, fps: float | None = None) -> VideoSource:
             raise EventError(f"{str(path)!r} has no PNG / JPEG frames")
         if fps is None:
             raise EventError(f"{str(path)!r} is a folder of frames: give its --fps")
+        from evgrasp.perception.events import png_frames
+
+        if png_frames.available() and files[0].suffix.lower() == ".png":
+            png_frames.check_png(files[0])  # damage named in one line, not libpng's
         first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
         if first is None:
             raise EventError(f"frame {files[0]} is not a readable image file")
