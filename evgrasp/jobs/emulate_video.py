@@ -67,9 +67,10 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
     counted = {"n": 0, "on": 0}
     total_s = static_s + src.duration_s
     t_wall = time.perf_counter()
-    # (wall [s], emulated [s]) where the first moving frame's interval ends: numba loads its
-    # kernels before (~0.5 s once per process); the rate after it is the sustained one.
-    steady: list[tuple[float, float]] = []
+    # (wall [s], emulated [s]) where the first moving frame's interval ends ("first": numba
+    # loads its kernels before, ~0.5 s once per process) and at the last chunk ("last"): the
+    # rate between them is the sustained one.
+    steady: dict[str, tuple[float, float]] = {}
     t_steady = static_s + 1.0 / src.fps - 1e-9
 
     def chunks():
@@ -77,11 +78,9 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
 
             def on_time(t: float) -> None:
                 bar.update(t - bar.done)
-                if t >= t_steady:  # the first mark stays; the second follows the last chunk
-                    mark = (time.perf_counter(), t)
-                    if not steady:
-                        steady.append(mark)
-                    steady[1:] = [mark]
+                if t >= t_steady:
+                    steady["last"] = (time.perf_counter(), t)
+                    steady.setdefault("first", steady["last"])
 
             # Decoded a frame ahead on a thread (imread releases the GIL).
             frames = prefetched(to_print(f) for f in src.raw_frames())
@@ -131,7 +130,9 @@ def cmd_emulate_video(args: argparse.Namespace) -> dict:
         "wall_s": wall,
         "events_per_s": n / wall if wall > 0 else 0.0,
         "real_time_factor": duration / wall if wall > 0 else 0.0,
-        "steady_real_time_factor": _steady_factor(steady),
+        "steady_real_time_factor": _steady_factor(
+            [steady["first"], steady["last"]] if steady else []
+        ),
         "out": str(out),
     }
     if not args.json:

@@ -49,10 +49,7 @@ def available() -> bool:
 def check_png(path: str | Path) -> None:
     """Raises :class:`EventError` for the damage :func:`read_png` names, without decoding
     (a folder's first frame: its size is read by OpenCV, before numba loads)."""
-    try:
-        _parse(Path(path).read_bytes())
-    except _Damaged as e:
-        raise EventError(f"frame {path} is damaged: {e}") from None
+    _parse(Path(path).read_bytes(), path)
 
 
 def read_png(path: str | Path) -> np.ndarray | None:
@@ -62,11 +59,7 @@ def read_png(path: str | Path) -> np.ndarray | None:
     Raises :class:`EventError` for damage that OpenCV cannot read past either (libpng's
     error), naming it: the file ends before its IEND chunk, or an IHDR / IDAT chunk fails its
     CRC. Needs :func:`available`."""
-    data = Path(path).read_bytes()
-    try:
-        parsed = _parse(data)
-    except _Damaged as e:
-        raise EventError(f"frame {path} is damaged: {e}") from None
+    parsed = _parse(Path(path).read_bytes(), path)
     if parsed is None:
         return None
     (w, h, ch), idat = parsed
@@ -88,33 +81,36 @@ def read_png(path: str | Path) -> np.ndarray | None:
     return out if ch == 3 else np.ascontiguousarray(out[..., :3])
 
 
-def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
+def _parse(data: bytes, path: str | Path) -> tuple[tuple[int, int, int], list[memoryview]] | None:
     """((width, height, channels), the IDAT chunks' data) of a PNG this reader takes, else
     None: every chunk's CRC checked (ISA-L's CRC-32: ~0.01 ms a frame). Raises
-    :class:`_Damaged` where libpng fails too (measured: a file cut anywhere before its IEND,
-    a bad IHDR / IDAT CRC; a bad CRC elsewhere it reads past)."""
+    :class:`EventError` naming file ``path`` and the damage where libpng fails too
+    (measured: a file cut anywhere before its IEND, a bad IHDR / IDAT CRC; a bad CRC
+    elsewhere it reads past)."""
     from isal import isal_zlib
 
     if not data.startswith(SIGNATURE):
         return None
+    damaged = f"frame {path} is damaged:"
     view = memoryview(data)
     pos, header, idat, last = len(SIGNATURE), None, [], b""
     while True:
         if pos + 12 > len(data):
-            raise _Damaged(f"it ends at byte {len(data)}, before its IEND chunk")
+            raise EventError(f"{damaged} it ends at byte {len(data)}, before its IEND chunk")
         (n,) = struct.unpack_from(">I", data, pos)
         kind = data[pos + 4 : pos + 8]
         end = pos + 8 + n
         if end + 4 > len(data):
-            raise _Damaged(
-                f"it ends at byte {len(data)}, inside the {kind.decode('latin-1')!r} chunk "
-                f"at byte {pos} ({end + 4 - len(data)} bytes missing)"
+            raise EventError(
+                f"{damaged} it ends at byte {len(data)}, inside the "
+                f"{kind.decode('latin-1')!r} chunk at byte {pos} "
+                f"({end + 4 - len(data)} bytes missing)"
             )
         if kind not in PLAIN_CHUNKS:
             return None
         if isal_zlib.crc32(view[pos + 4 : end]) != struct.unpack_from(">I", data, end)[0]:
             if kind in (b"IHDR", b"IDAT"):
-                raise _Damaged(f"its {kind.decode()} chunk at byte {pos} fails its CRC")
+                raise EventError(f"{damaged} its {kind.decode()} chunk at byte {pos} fails its CRC")
             return None
         if header is None and kind != b"IHDR":
             return None
@@ -137,10 +133,6 @@ def _parse(data: bytes) -> tuple[tuple[int, int, int], list[memoryview]] | None:
             return (header, idat) if idat else None
         last = kind
         pos = end + 4
-
-
-class _Damaged(Exception):
-    """A PNG that no reader can decode (the message says where)."""
 
 
 def _unfilter(raw, h, stride, bpp, out):  # pragma: no cover - compiled

@@ -189,10 +189,7 @@ def open_video(path: str | Path, fps: float | None = None) -> VideoSource:
 
         if png_frames.available() and files[0].suffix.lower() == ".png":
             png_frames.check_png(files[0])  # damage named in one line, not libpng's
-        first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
-        if first is None:
-            raise EventError(f"frame {files[0]} is not a readable image file")
-        h, w = first.shape[:2]
+        h, w = _read_frame(files[0], fast=False).shape[:2]  # OpenCV: numba not loaded yet
         return VideoSource(p, float(fps), len(files), w, h, files)
     # FFmpeg's own log lines would break the one-line error of a bad file.
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
